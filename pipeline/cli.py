@@ -1,0 +1,196 @@
+"""Command line: ``python -m pipeline COMMAND ...``.
+
+Exit status: 0 success; 1 a solve that did not converge (its result is still printed);
+2 bad input (one line on stderr naming the file, key or flag and what is wrong).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Sequence
+
+import numpy as np
+
+from pipeline.errors import InputError
+from pipeline.expansion import FAMILIES
+
+EXIT_OK, EXIT_NOT_CONVERGED, EXIT_INPUT = 0, 1, 2
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, but a usage error is one line and exit status 2 (no usage dump)."""
+
+    def error(self, message: str):  # type: ignore[override]
+        raise InputError(f"{self.prog}: {message}")
+
+
+def _finite_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"not a finite number: {text!r}")
+    return v
+
+
+def _family_help() -> str:
+    return "; ".join(f"{name}: {fam.description}" for name, fam in FAMILIES.items())
+
+
+def _add_program_flags(p: argparse.ArgumentParser) -> None:
+    p.add_argument("task", help="task file (TOML)")
+    p.add_argument("--n-terms", type=int, help="terms added to the base, per joint (0 = base only)")
+    p.add_argument("--terms", metavar="FAMILY", help=f"term family: {_family_help()}")
+    p.add_argument("--base", help="base function: half-cosine (appendix) or cubic (Eq. 18)")
+    p.add_argument("--objective", help="effort | abs | peak | energy (thesis objectives 1-4)")
+    p.add_argument("--dynamics", help="analytic (Eqs. 8-12) or mujoco (mj_inverse)")
+    p.add_argument("--quadrature", help="gauss-legendre (default) or romberg (the appendix's)")
+    p.add_argument("--nodes", type=int, help="Gauss-Legendre nodes")
+    group = p.add_mutually_exclusive_group()
+    group.add_argument("--T", type=_finite_float, metavar="SECONDS", help="fixed traveling time")
+    group.add_argument("--free-T", action="store_true", help="optimise the traveling time too")
+    p.add_argument(
+        "--T-start",
+        type=_finite_float,
+        nargs="+",
+        metavar="S",
+        help="starting times for --free-T (multi-start)",
+    )
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+
+
+def _experiment(args: argparse.Namespace):
+    from pipeline.experiment import prepare
+    from pipeline.task import load_task, with_overrides
+
+    task = load_task(args.task)
+    if args.T_start is not None and not args.free_T:
+        raise InputError("--T-start: needs --free-T")
+    task = with_overrides(
+        task,
+        n_terms=args.n_terms,
+        terms=args.terms,
+        base=args.base,
+        objective=args.objective,
+        dynamics=args.dynamics,
+        quadrature=args.quadrature,
+        nodes=args.nodes,
+        T=args.T,
+        free_T=True if args.free_T else (False if args.T is not None else None),
+        T_starts=args.T_start,
+    )
+    return prepare(task)
+
+
+def _solve_experiment(exp):
+    from pipeline import program
+
+    p = exp.task.program
+    if exp.spec.free_T:
+        starts = p.T_starts or (p.T,)
+        results = program.solve_multistart(exp.spec, exp.dynamics, starts)
+        return program.best(results), results
+    return program.solve(exp.spec, exp.dynamics), []
+
+
+def _fmt_row(values: Sequence[float], fmt: str = "{:11.5f}") -> str:
+    return " ".join(fmt.format(v) for v in values)
+
+
+def cmd_solve(args: argparse.Namespace) -> int:
+    from pipeline.program import OBJECTIVES
+
+    exp = _experiment(args)
+    result, starts = _solve_experiment(exp)
+    out = {
+        "task": exp.task.name,
+        "model": str(exp.task.model),
+        "dynamics": exp.dynamics.name,
+        "joints": list(exp.robot.joint_names),
+        **result.to_dict(),
+    }
+    if starts:
+        out["starts"] = [
+            {
+                "start_T": r.start_T,
+                "T": r.T,
+                "objective_value": r.objective_value,
+                "weights": r.weights.tolist(),
+                "converged": r.converged,
+                "iterations": r.iterations,
+            }
+            for r in starts
+        ]
+    if args.json:
+        print(json.dumps(out))
+    else:
+        s = result.spec
+        print(f"task      {exp.task.name}  ({exp.task.path})")
+        print(f"model     {exp.task.model.name}, dynamics: {exp.dynamics.name}")
+        print(f"program   {s.base} base + {s.n_terms} {s.terms} term(s) per joint")
+        print(f"objective {s.objective}: {OBJECTIVES[s.objective]}")
+        if starts:
+            print("multi-start over T (weights start at 0):")
+            print("   start T      T [s]     objective  converged")
+            for r in starts:
+                print(f"  {r.start_T:8.3f} {r.T:10.4f} {r.objective_value:13.5f}  {r.converged}")
+        print(f"T         {result.T:.5f} s ({'optimised' if s.free_T else 'fixed'})")
+        print(f"value     {result.objective_value:.6f}")
+        print(
+            f"solver    {result.solver_status}: {result.iterations} Newton iterations, "
+            f"{result.outer_iterations} SUMT stage(s), {result.solve_seconds:.3f} s"
+        )
+        if s.n_terms:
+            print("weights   (rad; m for slide joints), one row per joint")
+            for name, row in zip(exp.robot.joint_names, result.weights, strict=True):
+                print(f"  {name:>10} {_fmt_row(row)}")
+        peaks = ", ".join(
+            f"{n} {v:.3f}" for n, v in zip(exp.robot.joint_names, result.peak_torque, strict=True)
+        )
+        print(f"peak |torque| (N m; N for slides): {peaks}")
+    return EXIT_OK if result.converged else EXIT_NOT_CONVERGED
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from pipeline import reproduce
+
+    return reproduce.main(out_dir=args.out, quick=args.quick)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="pipeline", description="Optimal motion programming of robot arms")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    p = sub.add_parser(
+        "solve",
+        help="optimise a task's motion program (Ritz expansion + SUMT)",
+        description="Optimise a task's motion program. Flags override the task file. "
+        f"Term families: {_family_help()}.",
+    )
+    _add_program_flags(p)
+    p.set_defaults(func=cmd_solve)
+    p = sub.add_parser("reproduce", help="run the thesis's experiments and write the report")
+    p.add_argument("--out", default="outputs", help="output folder (default: outputs)")
+    p.add_argument("--quick", action="store_true", help=argparse.SUPPRESS)
+    p.set_defaults(func=cmd_reproduce)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    np.seterr(all="ignore")  # non-finite values are detected and reported, not warned about
+    try:
+        args = build_parser().parse_args(argv)
+        return args.func(args)
+    except InputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,215 @@
+"""Rayleigh-Ritz expansion of joint motions (thesis Eqs. 8, 18, 20, 23 and the appendix).
+
+Each joint ``i`` moves as ``theta_i(t) = phi_0i(t) + sum_j c_ij phi_j(t)`` on ``0 <= t <= T``: a
+base ``phi_0i`` that meets the boundary conditions, plus terms that vanish with their first
+derivative at both ends, so any weights keep the boundary conditions.
+
+Everything is written in normalised time ``s = t / T`` as ``T**p * g(s)``: a term's shape ``g``
+and its power of ``T``. Then, exactly,
+
+* time derivatives: ``d^k/dt^k [T**p g(s)] = T**(p-k) g^(k)(s)``;
+* at fixed ``s`` (what a quadrature on ``[0, T]`` with nodes ``s_k T`` needs):
+  ``d/dT [T**(p-k) g^(k)] = (p-k) T**(p-k-1) g^(k)``;
+* at fixed ``t``: ``d/dT [T**(p-k) g^(k)(t/T)] = T**(p-k-1) ((p-k) g^(k) - s g^(k+1))``.
+
+Term families are registered in :data:`FAMILIES` by name; bases in :data:`BASES`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.polynomial import polynomial as P
+
+from pipeline.errors import InputError
+
+MAX_ORDER = 3  # derivatives of g needed: 0..2 for q, qd, qdd, and 3 for d(qdd)/dT at fixed t
+
+# g(j, s) -> array (MAX_ORDER + 1, len(s)) of g_j^(k)(s), k = 0..3, for term j = 1, 2, ...
+ShapeFn = Callable[[int, np.ndarray], np.ndarray]
+
+
+@dataclass(frozen=True)
+class TermFamily:
+    """A family of Ritz terms ``phi_j = T**power(j) * shape_j(t/T)``, j = 1, 2, ..."""
+
+    name: str
+    description: str
+    shape: ShapeFn
+    power: Callable[[int], int]
+
+    def derivatives(self, m: int, s: np.ndarray, T: float) -> ScaledBasis:
+        """Terms 1..m at normalised times ``s``: values and derivatives, see :class:`ScaledBasis`."""
+        if m == 0:
+            return ScaledBasis.empty(len(s))
+        g = np.stack([self.shape(j, s) for j in range(1, m + 1)], axis=1)  # (4, m, N)
+        p = np.array([self.power(j) for j in range(1, m + 1)], dtype=float)[:, None]
+        return ScaledBasis.build(g, p, s, T)
+
+
+@dataclass(frozen=True)
+class ScaledBasis:
+    """Functions ``T**p g(s)`` at nodes: ``value[k]`` is the k-th time derivative (k = 0, 1, 2).
+
+    ``dT`` and ``d2T`` are first and second derivatives of ``value`` with respect to T at fixed
+    ``s``; ``dT_t`` is the first derivative with respect to T at fixed ``t``. Each array has
+    shape ``(3, F, N)`` for F functions at N nodes.
+    """
+
+    value: np.ndarray
+    dT: np.ndarray
+    d2T: np.ndarray
+    dT_t: np.ndarray
+
+    @staticmethod
+    def empty(N: int) -> ScaledBasis:
+        z = np.zeros((3, 0, N))
+        return ScaledBasis(z, z, z, z)
+
+    @staticmethod
+    def build(g: np.ndarray, p: np.ndarray, s: np.ndarray, T: float) -> ScaledBasis:
+        k = np.arange(3.0)[:, None, None]
+        e = p[None] - k  # exponent of T for each derivative order, (3, F, 1)
+        gk = g[:3]
+        value = T**e * gk
+        dT = e * T ** (e - 1) * gk
+        d2T = e * (e - 1) * T ** (e - 2) * gk
+        dT_t = T ** (e - 1) * (e * gk - s * g[1:4])
+        return ScaledBasis(value, dT, d2T, dT_t)
+
+
+def _trig_shape(j: int, s: np.ndarray) -> np.ndarray:
+    # Eq. 23: phi_j = 1 - cos(2 j pi t / T)
+    w = 2.0 * np.pi * j
+    c, sn = np.cos(w * s), np.sin(w * s)
+    return np.stack([1.0 - c, w * sn, w**2 * c, -(w**3) * sn])
+
+
+def _poly_derivatives(coef: np.ndarray, s: np.ndarray) -> np.ndarray:
+    return np.stack([P.polyval(s, P.polyder(coef, k)) if k else P.polyval(s, coef) for k in range(4)])
+
+
+def _poly_shape(j: int, s: np.ndarray) -> np.ndarray:
+    # Eq. 20: phi_j = t^(1+j) (T-t)^2 = T^(3+j) s^(1+j) (1-s)^2
+    coef = np.zeros(j + 4)
+    coef[j + 1], coef[j + 2], coef[j + 3] = 1.0, -2.0, 1.0
+    return _poly_derivatives(coef, s)
+
+
+FAMILIES: dict[str, TermFamily] = {
+    "trig": TermFamily(
+        "trig",
+        "thesis Eq. 23: 1 - cos(2 j pi t/T); symmetric about T/2, so not complete",
+        _trig_shape,
+        lambda j: 0,
+    ),
+    "poly": TermFamily(
+        "poly",
+        "thesis Eq. 20: t^(1+j) (T-t)^2; complete, but ill-conditioned as terms grow",
+        _poly_shape,
+        lambda j: 3 + j,
+    ),
+}
+
+BASES = ("half-cosine", "cubic")
+
+
+@dataclass(frozen=True)
+class Boundary:
+    """Boundary conditions per joint, SI units (rad, rad/s; m, m/s for slides)."""
+
+    q0: np.ndarray
+    qT: np.ndarray
+    qd0: np.ndarray
+    qdT: np.ndarray
+
+    @property
+    def n(self) -> int:
+        return len(self.q0)
+
+
+def _half_cosine_shapes(s: np.ndarray) -> np.ndarray:
+    # appendix INTERP: q0 + (qT - q0)/2 (1 - cos(pi t/T)); shapes for coefficients (q0, qT)
+    w = np.pi
+    c, sn = np.cos(w * s), np.sin(w * s)
+    rise = 0.5 * np.stack([1.0 - c, w * sn, w**2 * c, -(w**3) * sn])
+    one = np.zeros_like(rise)
+    one[0] = 1.0
+    return np.stack([one - rise, rise], axis=1)  # (4, 2, N)
+
+
+def _hermite_shapes(s: np.ndarray) -> np.ndarray:
+    # Eq. 18 (cubic through both positions and velocities), written as Hermite functions:
+    # q0 h00 + qT h01 + T qd0 h10 + T qdT h11. (The printed Eq. 17c/18 have misprints; this is
+    # the cubic that Eqs. 16a-b define.)
+    coefs = [
+        [1.0, 0.0, -3.0, 2.0],  # h00
+        [0.0, 0.0, 3.0, -2.0],  # h01
+        [0.0, 1.0, -2.0, 1.0],  # h10
+        [0.0, 0.0, -1.0, 1.0],  # h11
+    ]
+    return np.stack([_poly_derivatives(np.array(c), s) for c in coefs], axis=1)  # (4, 4, N)
+
+
+class Expansion:
+    """Ritz expansion of all joints: a base and ``m`` terms of one family per joint.
+
+    Weights ``c`` have shape ``(n, m)`` (joint-major, as the appendix's ``X(NTERM*(I-1)+L)``).
+    """
+
+    def __init__(self, boundary: Boundary, base: str, family: str, m: int):
+        if base not in BASES:
+            raise InputError(f"unknown base {base!r}: expected one of {', '.join(BASES)}")
+        if family not in FAMILIES:
+            raise InputError(f"unknown term family {family!r}: expected one of {', '.join(FAMILIES)}")
+        if m < 0:
+            raise InputError(f"number of terms must be >= 0, got {m}")
+        if base == "half-cosine" and (np.any(boundary.qd0 != 0) or np.any(boundary.qdT != 0)):
+            raise InputError(
+                'base "half-cosine" has zero velocity at both ends; the boundary velocities '
+                'are not zero: use base = "cubic"'
+            )
+        self.boundary = boundary
+        self.base = base
+        self.family = FAMILIES[family]
+        self.m = m
+        self.n = boundary.n
+
+    @property
+    def n_weights(self) -> int:
+        return self.n * self.m
+
+    def base_basis(self, s: np.ndarray, T: float) -> ScaledBasis:
+        """The base of every joint: arrays of shape ``(3, n, N)``."""
+        b = self.boundary
+        if self.base == "half-cosine":
+            g = _half_cosine_shapes(s)  # coefficients q0, qT
+            coef = np.stack([b.q0, b.qT])  # (2, n)
+            p = np.zeros((2, 1))
+        else:
+            g = _hermite_shapes(s)
+            coef = np.stack([b.q0, b.qT, b.qd0, b.qdT])  # (4, n)
+            p = np.array([[0.0], [0.0], [1.0], [1.0]])
+        parts = ScaledBasis.build(g, p, s, T)
+        # sum over parts weighted by per-joint coefficients: (3, parts, N) x (parts, n) -> (3, n, N)
+        return ScaledBasis(
+            *(np.einsum("dpk,pi->dik", a, coef) for a in (parts.value, parts.dT, parts.d2T, parts.dT_t))
+        )
+
+    def term_basis(self, s: np.ndarray, T: float) -> ScaledBasis:
+        """The m terms (same for every joint): arrays of shape ``(3, m, N)``."""
+        return self.family.derivatives(self.m, s, T)
+
+    def evaluate(self, c: np.ndarray, T: float, t: np.ndarray) -> np.ndarray:
+        """Joint positions, velocities and accelerations at times ``t``: shape ``(3, n, N)``."""
+        s = np.atleast_1d(np.asarray(t, dtype=float)) / T
+        c = np.asarray(c, dtype=float).reshape(self.n, self.m)
+        return self.base_basis(s, T).value + np.einsum("ij,djk->dik", c, self.term_basis(s, T).value)
+
+    def dT_fixed_t(self, c: np.ndarray, T: float, t: np.ndarray) -> np.ndarray:
+        """Derivative of :meth:`evaluate` with respect to T at fixed times: ``(3, n, N)``."""
+        s = np.atleast_1d(np.asarray(t, dtype=float)) / T
+        c = np.asarray(c, dtype=float).reshape(self.n, self.m)
+        return self.base_basis(s, T).dT_t + np.einsum("ij,djk->dik", c, self.term_basis(s, T).dT_t)

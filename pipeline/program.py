@@ -1,0 +1,641 @@
+"""Motion-program solves: the thesis's Ritz problem posed as an NLP and solved by SUMT.
+
+Variables ``x = (c, [T], [extra])``: the Ritz weights ``c`` (joint-major, ``n * m``), the
+traveling time ``T`` when it is free, and the objective's epigraph variables:
+
+* ``effort`` (objective 1, Eq. 3): ``int_0^T sum_i tau_i^2 dt``; no extra variables.
+* ``abs`` (objective 2, Eq. 4): ``int_0^T sum_i |tau_i| dt`` as ``sum_k W_k sum_i s_ik`` with
+  slacks ``s_ik - tau_i(t_k) >= 0`` and ``s_ik + tau_i(t_k) >= 0`` (exact at the nodes; smooth).
+* ``peak`` (objective 3, Eq. 5): ``max_{i,t} |tau_i(t)|`` as ``z`` with ``z - tau_i(t_k) >= 0``
+  and ``z + tau_i(t_k) >= 0`` at nodes that include both ends; after a solve the true peak is
+  found on a dense grid and, if it lies above ``z``, its times join the nodes and the problem
+  is solved again (an exchange method), so the reported peak is the true one.
+* ``energy`` (objective 4, Eq. 6): ``int_0^T sum_i tau_i qd_i dt``. For a conservative arm
+  this equals the change of kinetic plus potential energy, whatever the motion (thesis 3.6).
+
+``T > 0`` (or ``T >= T_min``) and ``T <= T_max`` are inequality constraints when T is free.
+Derivatives are exact: the expansion's (``pipeline.expansion``) by formula, the torques' from
+``pipeline.robot`` (complex step on Eqs. 8-12, or differences of ``mj_inverse``), combined by
+the chain rule; the Hessian is the full second derivative, not an approximation.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from pipeline import quadrature, sumt
+from pipeline.errors import InputError
+from pipeline.expansion import FAMILIES, Boundary, Expansion
+
+if TYPE_CHECKING:  # keeps this module (and task files) free of MuJoCo imports
+    from pipeline.robot import Dynamics
+
+OBJECTIVES = {
+    "effort": "objective 1 (Eq. 3): integral of the sum of squared torques, N^2 m^2 s",
+    "abs": "objective 2 (Eq. 4): integral of the sum of absolute torques, N m s",
+    "peak": "objective 3 (Eq. 5): largest absolute torque at any joint and time, N m",
+    "energy": "objective 4 (Eq. 6): integral of the sum of torque times joint speed, J",
+}
+OBJECTIVE_NUMBER = {"effort": 1, "abs": 2, "peak": 3, "energy": 4}
+QUADRATURES = ("gauss-legendre", "romberg")
+
+PEAK_DENSE_SAMPLES = 4001  # grid on which the true peak torque is sought after a solve
+PEAK_EXCHANGE_ROUNDS = 8
+PEAK_EXCHANGE_RTOL = 1e-6  # the true peak may exceed the epigraph variable by this much
+ABS_REFERENCE = quadrature.composite_gauss(400, 8)  # re-integration of |tau| (kinks at zeros)
+
+
+@dataclass(frozen=True)
+class ProgramSpec:
+    """Everything that defines one motion-program optimisation (plain data)."""
+
+    boundary: Boundary
+    T: float
+    base: str = "half-cosine"
+    terms: str = "trig"
+    n_terms: int = 1
+    objective: str = "effort"
+    free_T: bool = False
+    T_min: float = 0.0  # free T: T > T_min
+    T_max: float | None = None  # free T: T < T_max
+    quadrature: str = "gauss-legendre"
+    nodes: int = 64  # Gauss-Legendre nodes (objectives effort, abs, energy)
+    romberg_rtol: float = 1e-3  # the appendix's EPSINT
+    peak_nodes: int = 101  # Chebyshev-Lobatto nodes for the peak objective's constraints
+
+    def __post_init__(self) -> None:
+        if self.objective not in OBJECTIVES:
+            raise InputError(f"unknown objective {self.objective!r}: expected one of {', '.join(OBJECTIVES)}")
+        if self.terms not in FAMILIES:
+            raise InputError(f"unknown term family {self.terms!r}: expected one of {', '.join(FAMILIES)}")
+        if self.quadrature not in QUADRATURES:
+            raise InputError(
+                f"unknown quadrature {self.quadrature!r}: expected one of {', '.join(QUADRATURES)}"
+            )
+        if not (math.isfinite(self.T) and self.T > 0):
+            raise InputError(f"traveling time T must be a positive number of seconds, got {self.T}")
+
+    def expansion(self) -> Expansion:
+        return Expansion(self.boundary, self.base, self.terms, self.n_terms)
+
+
+class ProgramStatus(enum.Enum):
+    CONVERGED = "converged"
+    NOT_CONVERGED = "not_converged"
+
+
+@dataclass
+class ProgramResult:
+    """The outcome of one solve. ``weights`` has one row per joint (radians, SI)."""
+
+    spec: ProgramSpec
+    status: ProgramStatus
+    objective_value: float
+    T: float
+    weights: np.ndarray
+    iterations: int
+    outer_iterations: int
+    solve_seconds: float
+    peak_torque: np.ndarray  # per joint, max over t of |tau_i(t)|
+    start_T: float
+    start_weights: np.ndarray
+    solver_status: str
+    message: str = ""
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def converged(self) -> bool:
+        return self.status is ProgramStatus.CONVERGED
+
+    @property
+    def objective(self) -> str:
+        return self.spec.objective
+
+    def to_dict(self) -> dict:
+        s = self.spec
+        return {
+            "objective": s.objective,
+            "objective_value": self.objective_value,
+            "T": self.T,
+            "free_T": s.free_T,
+            "weights": self.weights.tolist(),
+            "n_terms": s.n_terms,
+            "terms": s.terms,
+            "base": s.base,
+            "converged": self.converged,
+            "status": self.solver_status,
+            "iterations": self.iterations,
+            "outer_iterations": self.outer_iterations,
+            "solve_seconds": self.solve_seconds,
+            "peak_torque": self.peak_torque.tolist(),
+            "start_T": self.start_T,
+            "start_weights": self.start_weights.tolist(),
+            "quadrature": s.quadrature,
+            **({"message": self.message} if self.message else {}),
+        }
+
+
+# ---------------------------------------------------------------------------------------------
+# Sampling a motion program
+# ---------------------------------------------------------------------------------------------
+
+
+def states(spec: ProgramSpec, weights: np.ndarray, T: float, t: np.ndarray) -> np.ndarray:
+    """Joint positions, velocities, accelerations of a program at times t: ``(3, n, N)``."""
+    return spec.expansion().evaluate(weights, T, t)
+
+
+def torques(spec: ProgramSpec, dyn: Dynamics, weights: np.ndarray, T: float, t: np.ndarray) -> np.ndarray:
+    z = states(spec, weights, T, t)
+    return dyn.torque(z[0], z[1], z[2])
+
+
+def objective_value(
+    spec: ProgramSpec, dyn: Dynamics, weights: np.ndarray, T: float, objective: str | None = None
+) -> float:
+    """An objective of a program, on an accurate rule (independent of the solver's nodes)."""
+    objective = objective or spec.objective
+    if objective == "peak":
+        s = np.linspace(0.0, 1.0, PEAK_DENSE_SAMPLES)
+        return float(np.max(_refined_peaks(spec, dyn, weights, T, s)[0]))
+    rule = ABS_REFERENCE if objective == "abs" else quadrature.gauss_legendre(max(spec.nodes, 96))
+    z = states(spec, weights, T, rule.s * T)
+    tau = dyn.torque(z[0], z[1], z[2])
+    integrand = {"effort": tau**2, "abs": np.abs(tau), "energy": tau * z[1]}[objective].sum(axis=0)
+    return float(rule.integrate(integrand, T))
+
+
+def _abs_torque(spec, dyn, weights, T, s) -> np.ndarray:
+    z = states(spec, weights, T, s * T)
+    return np.abs(dyn.torque(z[0], z[1], z[2]))
+
+
+def _local_peaks(spec, dyn, weights, T, s) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every local maximum of each |tau_i| on the grid s, refined by golden-section search.
+
+    Returns (joint index, normalised time, value) arrays, one entry per local maximum.
+    """
+    a = _abs_torque(spec, dyn, weights, T, s)
+    n, N = a.shape
+    left = np.concatenate([np.full((n, 1), -np.inf), a[:, :-1]], axis=1)
+    right = np.concatenate([a[:, 1:], np.full((n, 1), -np.inf)], axis=1)
+    joint, k = np.nonzero((a >= left) & (a >= right))
+    lo = s[np.maximum(k - 1, 0)]
+    hi = s[np.minimum(k + 1, N - 1)]
+    gr = (math.sqrt(5.0) - 1.0) / 2.0
+    rows = np.arange(len(k))
+    for _ in range(40):  # bracket shrinks by 0.618 each time: 40 steps, ~1e-8 of a grid cell
+        m1, m2 = hi - gr * (hi - lo), lo + gr * (hi - lo)
+        v1 = _abs_torque(spec, dyn, weights, T, m1)[joint, rows]
+        v2 = _abs_torque(spec, dyn, weights, T, m2)[joint, rows]
+        first = v1 > v2
+        hi = np.where(first, m2, hi)
+        lo = np.where(first, lo, m1)
+    mid = 0.5 * (lo + hi)
+    v = _abs_torque(spec, dyn, weights, T, mid)[joint, rows]
+    keep = v >= a[joint, k]  # refinement can only help; ends stay at the grid value otherwise
+    at = np.where(keep, mid, s[k])
+    return joint, at, np.where(keep, v, a[joint, k])
+
+
+def _refined_peaks(spec, dyn, weights, T, s) -> tuple[np.ndarray, np.ndarray]:
+    """Per-joint true max |tau| (refined) and its normalised time."""
+    joint, at, v = _local_peaks(spec, dyn, weights, T, s)
+    n = spec.boundary.n
+    peaks, where = np.zeros(n), np.zeros(n)
+    for i in range(n):
+        sel = joint == i
+        if np.any(sel):
+            b = np.argmax(np.where(sel, v, -np.inf))
+            peaks[i], where[i] = v[b], at[b]
+    return peaks, where
+
+
+# ---------------------------------------------------------------------------------------------
+# The NLP
+# ---------------------------------------------------------------------------------------------
+
+
+class MotionNLP:
+    """The Ritz problem of a spec as an NLP for :func:`pipeline.sumt.minimize`.
+
+    ``nodes`` are normalised times; ``weights`` their quadrature weights (integral objectives).
+    """
+
+    def __init__(self, spec: ProgramSpec, dyn: Dynamics, nodes: np.ndarray, weights: np.ndarray | None):
+        self.spec = spec
+        self.dyn = dyn
+        self.exp = spec.expansion()
+        self.s = np.asarray(nodes, dtype=float)
+        self.w = None if weights is None else np.asarray(weights, dtype=float)
+        self.n_joints = self.exp.n
+        self.m = spec.n_terms
+        self.nc = self.n_joints * self.m
+        self.iT = self.nc if spec.free_T else None
+        self.nv = self.nc + (1 if spec.free_T else 0)  # core variables: weights and T
+        N = len(self.s)
+        self.n_extra = {"peak": 1, "abs": self.n_joints * N}.get(spec.objective, 0)
+        self.n = self.nv + self.n_extra
+        self._fixed_basis = None if spec.free_T else self._basis(spec.T)
+
+    # -- layout ------------------------------------------------------------------------------
+    def split(self, x: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
+        c = x[: self.nc].reshape(self.n_joints, self.m)
+        T = float(x[self.iT]) if self.iT is not None else self.spec.T
+        return c, T, x[self.nv :]
+
+    def pack(self, c: np.ndarray, T: float, extra: np.ndarray | None = None) -> np.ndarray:
+        parts = [np.asarray(c, dtype=float).ravel()]
+        if self.iT is not None:
+            parts.append([T])
+        if self.n_extra:
+            parts.append(np.zeros(self.n_extra) if extra is None else extra)
+        return np.concatenate(parts)
+
+    def start(self, c0: np.ndarray, T0: float, margin: float = 0.05) -> np.ndarray:
+        """An interior start: epigraph variables a relative ``margin`` above the start's |torque|."""
+        x = self.pack(c0, T0)
+        if self.n_extra:
+            Z, _ = self._states(c0, T0)
+            a = np.abs(self.dyn.torque(Z[0], Z[1], Z[2]))
+            margin = margin * float(np.max(a)) + 1e-9
+            x[self.nv :] = np.max(a) + margin if self.spec.objective == "peak" else (a + margin).ravel()
+        return x
+
+    # -- pieces ------------------------------------------------------------------------------
+    def _basis(self, T: float):
+        return self.exp.base_basis(self.s, T), self.exp.term_basis(self.s, T)
+
+    def _states(self, c: np.ndarray, T: float):
+        basis = self._fixed_basis if self._fixed_basis is not None else self._basis(T)
+        base, terms = basis
+        Z = base.value + np.einsum("ij,djk->dik", c, terms.value)
+        return Z, basis
+
+    def _G(self, c: np.ndarray, basis) -> np.ndarray:
+        """dZ/dx over the core variables: (3, n, N, nv)."""
+        base, terms = basis
+        n, m, N = self.n_joints, self.m, len(self.s)
+        G = np.zeros((3, n, N, self.nv))
+        for l in range(n):
+            G[:, l, :, l * m : (l + 1) * m] = terms.value.transpose(0, 2, 1)
+        if self.iT is not None:
+            G[:, :, :, self.iT] = base.dT + np.einsum("ij,djk->dik", c, terms.dT)
+        return G
+
+    def _z_second(self, c: np.ndarray, basis, mu: np.ndarray) -> np.ndarray:
+        """sum_{d,l,k} mu[d,l,k] d2Z[d,l,k]/dx dx over core variables (only T enters)."""
+        H = np.zeros((self.nv, self.nv))
+        if self.iT is None:
+            return H
+        base, terms = basis
+        m = self.m
+        cross = np.einsum("dlk,djk->lj", mu, terms.dT)  # d2Z/dc_lj dT
+        for l in range(self.n_joints):
+            H[l * m : (l + 1) * m, self.iT] = cross[l]
+            H[self.iT, l * m : (l + 1) * m] = cross[l]
+        d2 = base.d2T + np.einsum("ij,djk->dik", c, terms.d2T)
+        H[self.iT, self.iT] = float(np.sum(mu * d2))
+        return H
+
+    # -- evaluation --------------------------------------------------------------------------
+    def evaluate(self, x: np.ndarray, order: int) -> sumt.Evaluation:
+        spec = self.spec
+        c, T, extra = self.split(x)
+        if not T > 0:
+            nan = np.full(self._n_constraints(), -1.0)
+            return sumt.Evaluation(f=math.inf, g=nan, h=np.zeros(0))
+        Z, basis = self._states(c, T)
+        if order == 0:
+            tau = self.dyn.torque(Z[0], Z[1], Z[2])
+            D = H = None
+        elif order == 1:
+            tau, D = self.dyn.jacobian(Z[0], Z[1], Z[2])
+            H = None
+        else:
+            tau, D, H = self.dyn.hessian(Z[0], Z[1], Z[2])
+        G = self._G(c, basis) if order >= 1 else None
+        J = np.einsum("idlk,dlka->ika", D, G) if order >= 1 else None  # (n, N, nv)
+
+        def tau_hess(lam: np.ndarray, mu_extra: np.ndarray | None = None) -> np.ndarray:
+            """sum_ik lam_ik d2 tau_ik / dx dx (+ mu_extra . d2Z) over core variables."""
+            S = np.einsum("ik,idlemk->dlemk", lam, H)
+            out = np.einsum("dlka,dlemk,emkb->ab", G, S, G, optimize=True)
+            mu = np.einsum("ik,idlk->dlk", lam, D)
+            if mu_extra is not None:
+                mu = mu + mu_extra
+            return out + self._z_second(c, basis, mu)
+
+        g_T = self._T_constraints(T)
+        ev = getattr(self, f"_eval_{spec.objective}")(order, c, T, extra, Z, tau, J, G, tau_hess)
+        if g_T.size:
+            ev.g = np.concatenate([ev.g, g_T])
+            if order >= 1:
+                dgT = np.zeros((g_T.size, self.n))
+                dgT[0, self.iT] = 1.0
+                if g_T.size > 1:
+                    dgT[1, self.iT] = -1.0
+                ev.dg = np.vstack([ev.dg, dgT])
+        if order >= 2:
+            inner = ev.hess
+            n_obj_g = ev.g.size - g_T.size
+
+            def hess(sigma, mu_g, mu_h, inner=inner, n_obj_g=n_obj_g):
+                return inner(sigma, mu_g[:n_obj_g], mu_h)  # T bounds are linear
+
+            ev.hess = hess
+        return ev
+
+    def _n_constraints(self) -> int:
+        N = len(self.s)
+        per = {"peak": 2 * self.n_joints * N, "abs": 2 * self.n_joints * N}.get(self.spec.objective, 0)
+        return per + len(self._T_constraints(self.spec.T))
+
+    def _T_constraints(self, T: float) -> np.ndarray:
+        if self.iT is None:
+            return np.zeros(0)
+        g = [T - self.spec.T_min]
+        if self.spec.T_max is not None:
+            g.append(self.spec.T_max - T)
+        return np.array(g)
+
+    def _embed(self, H_core: np.ndarray) -> np.ndarray:
+        H = np.zeros((self.n, self.n))
+        H[: self.nv, : self.nv] = H_core
+        return H
+
+    def _eval_effort(self, order, c, T, extra, Z, tau, J, G, tau_hess):
+        w = self.w
+        S = float(np.sum(w * np.sum(tau**2, axis=0)))
+        ev = sumt.Evaluation(f=T * S, g=np.zeros(0), h=np.zeros(0))
+        if order >= 1:
+            dS = 2.0 * np.einsum("k,ik,ika->a", w, tau, J)
+            ev.df = T * dS
+            if self.iT is not None:
+                ev.df[self.iT] += S
+            ev.dg = np.zeros((0, self.n))
+            ev.dh = np.zeros((0, self.n))
+        if order >= 2:
+
+            def hess(sigma, mu_g, mu_h):
+                H = 2.0 * np.einsum("k,ika,ikb->ab", w, J, J) + tau_hess(2.0 * w * tau)
+                H = T * H
+                if self.iT is not None:
+                    H[self.iT, :] += dS
+                    H[:, self.iT] += dS
+                return sigma * H
+
+            ev.hess = hess
+        return ev
+
+    def _eval_energy(self, order, c, T, extra, Z, tau, J, G, tau_hess):
+        w = self.w
+        qd = Z[1]
+        S = float(np.sum(w * np.sum(tau * qd, axis=0)))
+        ev = sumt.Evaluation(f=T * S, g=np.zeros(0), h=np.zeros(0))
+        if order >= 1:
+            Gqd = G[1]  # (n, N, nv)
+            dS = np.einsum("k,ik,ika->a", w, qd, J) + np.einsum("k,ik,ika->a", w, tau, Gqd)
+            ev.df = T * dS
+            if self.iT is not None:
+                ev.df[self.iT] += S
+            ev.dg = np.zeros((0, self.n))
+            ev.dh = np.zeros((0, self.n))
+        if order >= 2:
+
+            def hess(sigma, mu_g, mu_h):
+                cross = np.einsum("k,ika,ikb->ab", w, J, Gqd)
+                mu_extra = np.zeros((3, *tau.shape))
+                mu_extra[1] = w * tau
+                H = T * (cross + cross.T + tau_hess(w * qd, mu_extra))
+                if self.iT is not None:
+                    H[self.iT, :] += dS
+                    H[:, self.iT] += dS
+                return sigma * H
+
+            ev.hess = hess
+        return ev
+
+    def _eval_peak(self, order, c, T, extra, Z, tau, J, G, tau_hess):
+        z = float(extra[0])
+        t = tau.ravel()
+        ev = sumt.Evaluation(f=z, g=np.concatenate([z - t, z + t]), h=np.zeros(0))
+        if order >= 1:
+            n, N = tau.shape
+            ev.df = np.zeros(self.n)
+            ev.df[self.nv] = 1.0
+            Jf = J.reshape(n * N, self.nv)
+            dg = np.zeros((2 * n * N, self.n))
+            dg[: n * N, : self.nv] = -Jf
+            dg[n * N :, : self.nv] = Jf
+            dg[:, self.nv] = 1.0
+            ev.dg = dg
+            ev.dh = np.zeros((0, self.n))
+        if order >= 2:
+
+            def hess(sigma, mu_g, mu_h):
+                k = tau.size
+                lam = (mu_g[k:] - mu_g[:k]).reshape(tau.shape)
+                return self._embed(tau_hess(lam))
+
+            ev.hess = hess
+        return ev
+
+    def _eval_abs(self, order, c, T, extra, Z, tau, J, G, tau_hess):
+        n, N = tau.shape
+        sl = extra.reshape(n, N)
+        w = self.w
+        S = float(np.sum(w * sl))
+        t = tau.ravel()
+        s_flat = sl.ravel()
+        ev = sumt.Evaluation(f=T * S, g=np.concatenate([s_flat - t, s_flat + t]), h=np.zeros(0))
+        if order >= 1:
+            ev.df = np.zeros(self.n)
+            ev.df[self.nv :] = T * np.tile(w, n)
+            if self.iT is not None:
+                ev.df[self.iT] = S
+            Jf = J.reshape(n * N, self.nv)
+            dg = np.zeros((2 * n * N, self.n))
+            dg[: n * N, : self.nv] = -Jf
+            dg[n * N :, : self.nv] = Jf
+            eye = np.arange(n * N)
+            dg[eye, self.nv + eye] = 1.0
+            dg[n * N + eye, self.nv + eye] = 1.0
+            ev.dg = dg
+            ev.dh = np.zeros((0, self.n))
+        if order >= 2:
+
+            def hess(sigma, mu_g, mu_h):
+                k = tau.size
+                lam = (mu_g[k:] - mu_g[:k]).reshape(tau.shape)
+                H = self._embed(tau_hess(lam))
+                if self.iT is not None:
+                    wt = sigma * np.tile(w, n)
+                    H[self.iT, self.nv :] += wt
+                    H[self.nv :, self.iT] += wt
+                return H
+
+            ev.hess = hess
+        return ev
+
+
+# ---------------------------------------------------------------------------------------------
+# Solves
+# ---------------------------------------------------------------------------------------------
+
+
+def _integral_rule(spec: ProgramSpec, level: int | None = None) -> quadrature.Rule:
+    if spec.quadrature == "romberg":
+        return quadrature.romberg(level if level is not None else quadrature.ROMBERG_MIN_LEVEL)
+    return quadrature.gauss_legendre(spec.nodes)
+
+
+def _romberg_level_at(spec: ProgramSpec, dyn: Dynamics, c: np.ndarray, T: float) -> int:
+    exp = spec.expansion()
+
+    def integrand(s: np.ndarray) -> np.ndarray:
+        z = exp.evaluate(c, T, s * T)
+        tau = dyn.torque(z[0], z[1], z[2])
+        return {"effort": tau**2, "abs": np.abs(tau), "energy": tau * z[1]}[spec.objective].sum(axis=0)
+
+    level, _ = quadrature.romberg_level(integrand, spec.romberg_rtol)
+    return level
+
+
+def _run(nlp: MotionNLP, x0: np.ndarray, options: sumt.Options | None) -> sumt.Result:
+    return sumt.minimize(nlp, x0, options)
+
+
+def solve(
+    spec: ProgramSpec,
+    dyn: Dynamics,
+    c0: np.ndarray | None = None,
+    T0: float | None = None,
+    options: sumt.Options | None = None,
+) -> ProgramResult:
+    """One SUMT solve of ``spec`` from weights ``c0`` (default 0) and time ``T0`` (default spec.T)."""
+    t_start = time.perf_counter()
+    n, m = spec.boundary.n, spec.n_terms
+    c0 = np.zeros((n, m)) if c0 is None else np.asarray(c0, dtype=float).reshape(n, m)
+    T0 = spec.T if T0 is None else float(T0)
+    if spec.free_T and not (spec.T_min < T0 and (spec.T_max is None or spec.T_max > T0)):
+        raise InputError(f"starting time {T0} s is outside the allowed range of T")
+    run_spec = spec if spec.free_T else replace(spec, T=T0)
+    iterations = outer = 0
+
+    if run_spec.objective == "peak":
+        nodes = quadrature.chebyshev_lobatto(run_spec.peak_nodes)
+        nlp = MotionNLP(run_spec, dyn, nodes, None)
+        res = _run(nlp, nlp.start(c0, T0), options)
+        iterations, outer = res.newton_iterations, res.outer_iterations
+        for _ in range(PEAK_EXCHANGE_ROUNDS):
+            c, T, extra = nlp.split(res.x)
+            dense = np.linspace(0.0, 1.0, PEAK_DENSE_SAMPLES)
+            _, at, v = _local_peaks(run_spec, dyn, c, T, dense)
+            above = v > extra[0] * (1 + PEAK_EXCHANGE_RTOL)
+            if not np.any(above):
+                break
+            nodes = np.unique(np.concatenate([nodes, at[above]]))
+            nlp = MotionNLP(run_spec, dyn, nodes, None)
+            # warm: the previous optimum is nearly optimal for the enlarged node set, so start
+            # close to it on the barrier trajectory (small margin, small r)
+            x0 = nlp.start(c, T, margin=1e-3)
+            warm = replace(options or sumt.Options(), r0=1e-5 * float(x0[nlp.nv]) / (2 * len(nodes)))
+            res = _run(nlp, x0, warm)
+            iterations += res.newton_iterations
+            outer += res.outer_iterations
+    else:
+        level = None
+        if run_spec.quadrature == "romberg":
+            level = _romberg_level_at(run_spec, dyn, c0, T0)
+        rule = _integral_rule(run_spec, level)
+        nlp = MotionNLP(run_spec, dyn, rule.s, rule.w)
+        res = _run(nlp, nlp.start(c0, T0), options)
+        iterations, outer = res.newton_iterations, res.outer_iterations
+        # the appendix's Romberg refines per evaluation; here the level is fixed during a solve
+        # and the solve is repeated until the level at the optimum is the one it used
+        for _ in range(6 if level is not None else 0):
+            c, T, _ = nlp.split(res.x)
+            new_level = _romberg_level_at(run_spec, dyn, c, T)
+            if new_level == level:
+                break
+            level = new_level
+            rule = _integral_rule(run_spec, level)
+            nlp = MotionNLP(run_spec, dyn, rule.s, rule.w)
+            res = _run(nlp, nlp.start(c, T), options)
+            iterations += res.newton_iterations
+            outer += res.outer_iterations
+
+    c, T, extra = nlp.split(res.x)
+    if run_spec.objective in ("effort", "energy"):
+        value = float(res.f)  # exactly what was minimised, on the chosen rule
+    else:
+        value = objective_value(run_spec, dyn, c, T)
+    peaks, _ = _refined_peaks(run_spec, dyn, c, T, np.linspace(0.0, 1.0, PEAK_DENSE_SAMPLES))
+    status = ProgramStatus.CONVERGED if res.converged else ProgramStatus.NOT_CONVERGED
+    final_spec = replace(run_spec, T=T)
+    return ProgramResult(
+        spec=final_spec,
+        status=status,
+        objective_value=value,
+        T=T,
+        weights=c.copy(),
+        iterations=iterations,
+        outer_iterations=outer,
+        solve_seconds=time.perf_counter() - t_start,
+        peak_torque=peaks,
+        start_T=T0,
+        start_weights=c0,
+        solver_status=res.status.value,
+        message=res.message,
+        extra={"nodes": len(nlp.s), "rule": "chebyshev-lobatto" if spec.objective == "peak" else rule.name},
+    )
+
+
+def solve_multistart(
+    spec: ProgramSpec, dyn: Dynamics, T_starts: Sequence[float], options: sumt.Options | None = None
+) -> list[ProgramResult]:
+    """Free-T solves from each starting time (weights start at 0), as Tables III, VI, VIII."""
+    if not spec.free_T:
+        raise ValueError("multi-start over T needs a spec with free_T")
+    return [solve(spec, dyn, None, T0, options) for T0 in T_starts]
+
+
+def best(results: Sequence[ProgramResult]) -> ProgramResult:
+    """The converged result of least objective (or the least of all if none converged)."""
+    pool = [r for r in results if r.converged] or list(results)
+    return min(pool, key=lambda r: r.objective_value)
+
+
+def solve_term_sequence(
+    spec: ProgramSpec,
+    dyn: Dynamics,
+    max_terms: int,
+    warm_start: bool = True,
+    options: sumt.Options | None = None,
+) -> list[ProgramResult]:
+    """Solves with 0, 1, ..., max_terms terms (Eq. 12; Tables I, VII, IX).
+
+    With ``warm_start`` each solve starts from the previous one's weights and T, the new term's
+    weights at 0 (as Table IX's starting points); otherwise every solve starts from zero
+    weights (as Tables I and VII).
+    """
+    out: list[ProgramResult] = []
+    prev = None
+    for m in range(max_terms + 1):
+        s = replace(spec, n_terms=m)
+        c0 = np.zeros((spec.boundary.n, m))
+        T0 = spec.T
+        if warm_start and prev is not None:
+            c0[:, : prev.weights.shape[1]] = prev.weights
+            T0 = prev.T
+        prev = solve(s, dyn, c0, T0, options)
+        out.append(prev)
+    return out

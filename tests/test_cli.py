@@ -1,0 +1,139 @@
+"""The command line: JSON output, and bad input refused with one line and exit status 2."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from conftest import ROOT, TASKS
+
+from pipeline.cli import main
+
+GOOD = (TASKS / "task_a_prime.toml").read_text()
+
+
+def _write(tmp_path: Path, text: str, name: str = "task.toml") -> Path:
+    p = tmp_path / name
+    # keep the model reference valid from the temporary folder
+    p.write_text(text.replace('"../models/arm2r.xml"', f'"{ROOT / "models" / "arm2r.xml"}"'))
+    return p
+
+
+def test_solve_json_has_the_documented_fields(capsys):
+    assert main(["solve", str(TASKS / "task_a_prime.toml"), "--n-terms", "1", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    for key in (
+        "objective_value",
+        "objective",
+        "T",
+        "weights",
+        "n_terms",
+        "terms",
+        "base",
+        "converged",
+        "iterations",
+        "solve_seconds",
+        "peak_torque",
+    ):
+        assert key in out
+    assert out["n_terms"] == 1 and len(out["weights"]) == 2 and len(out["weights"][0]) == 1
+    assert abs(out["objective_value"] - 1605.0) / 1605.0 < 0.02
+    assert out["converged"] is True and out["objective"] == "effort"
+
+
+def test_flags_override_the_task_file(capsys):
+    args = [
+        "solve",
+        str(TASKS / "task_a_prime.toml"),
+        "--free-T",
+        "--T-start",
+        "0.5",
+        "1.0",
+        "--n-terms",
+        "1",
+        "--objective",
+        "effort",
+        "--json",
+    ]
+    assert main(args) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["free_T"] is True and len(out["starts"]) == 2
+    assert abs(out["T"] - 0.69) < 0.015
+
+
+CASES = [
+    # (what to change in the good task file, words the one-line message must contain)
+    (lambda s: s.replace("qT = [70.0, 335.0]\n", ""), ["[boundary] qT", "missing key"]),
+    (lambda s: s.replace("q0 = [70.0, 245.0]", "q0 = [70.0, 245.0, 3.0]"), ["[boundary] qT", "expected 3"]),
+    (
+        lambda s: (
+            s.replace("q0 = [70.0, 245.0]", "q0 = [70.0, 245.0, 3.0]")
+            .replace("qT = [70.0, 335.0]", "qT = [70.0, 335.0, 1.0]")
+            .replace("qd0 = [0.0, 0.0]", "qd0 = [0.0, 0.0, 0.0]")
+            .replace("qdT = [0.0, 0.0]", "qdT = [0.0, 0.0, 0.0]")
+        ),
+        ["[boundary] q0", "expected 2 values", "joint1"],
+    ),
+    (lambda s: s.replace("T = 0.69", "T = -0.5"), ["[program] T", "must be > 0"]),
+    (lambda s: s.replace("T = 0.69", "T = 0"), ["[program] T", "must be > 0"]),
+    (lambda s: s.replace("T = 0.69", 'T = "fast"'), ["[program] T", "expected a number"]),
+    (lambda s: s.replace("q0 = [70.0, 245.0]", 'q0 = [70.0, "x"]'), ["[boundary] q0", "expected numbers"]),
+    (lambda s: s.replace('objective = "effort"', 'objective = "speed"'), ["[program] objective", "speed"]),
+    (lambda s: s.replace('terms = "trig"', 'terms = "wavelet"'), ["[program] terms", "wavelet"]),
+    (
+        lambda s: s.replace('model = "../models/arm2r.xml"', 'model = "nowhere.xml"'),
+        ["model", "does not exist"],
+    ),
+    (lambda s: s.replace("qd0 = [0.0, 0.0]", "qd0 = [10.0, 0.0]"), ["[program] base", "half-cosine", "qd0"]),
+    (lambda s: s.replace("n_terms = 2", "n_terms = 1.5"), ["[program] n_terms", "integer"]),
+    (lambda s: s.replace("free_T = false", "free_T = false\nfree_t = true"), ["free_t", "unknown key"]),
+    (lambda s: s + "\n[[[not toml", ["not valid TOML"]),
+    (lambda s: s.replace('dynamics = "analytic"', 'dynamics = "exact"'), ["dynamics", "exact"]),
+]
+
+
+@pytest.mark.parametrize(("edit", "words"), CASES)
+def test_bad_task_files_are_refused_with_one_line(tmp_path, capsys, edit, words):
+    path = _write(tmp_path, edit(GOOD))
+    before = sorted(p.name for p in tmp_path.iterdir())
+    assert main(["solve", str(path), "--json"]) == 2
+    cap = capsys.readouterr()
+    assert cap.out == ""
+    lines = cap.err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ")
+    assert str(path) in lines[0] or "model" in words
+    for w in words:
+        assert w in lines[0], (w, lines[0])
+    assert sorted(p.name for p in tmp_path.iterdir()) == before  # nothing written
+
+
+@pytest.mark.parametrize(
+    ("flags", "words"),
+    [
+        (["--T", "0"], ["--T", "positive"]),
+        (["--objective", "fastest"], ["--objective", "fastest"]),
+        (["--terms", "chebyshev-wrong"], ["--terms"]),
+        (["--n-terms", "-1"], ["--n-terms", ">= 0"]),
+        (["--T", "abc"], ["--T", "not a number"]),
+        (["--T-start", "0.5"], ["--T-start", "--free-T"]),
+        (["--free-T", "--T-start", "-1"], ["--T-start"]),
+    ],
+)
+def test_bad_flags_are_refused_with_one_line(capsys, flags, words):
+    assert main(["solve", str(TASKS / "task_a_prime.toml"), *flags]) == 2
+    cap = capsys.readouterr()
+    lines = cap.err.strip().splitlines()
+    assert cap.out == "" and len(lines) == 1
+    for w in words:
+        assert w in lines[0]
+
+
+def test_a_real_process_prints_no_traceback(tmp_path):
+    path = _write(tmp_path, GOOD.replace("T = 0.69", "T = -1"))
+    proc = subprocess.run(
+        [sys.executable, "-m", "pipeline", "solve", str(path)], capture_output=True, text=True, cwd=ROOT
+    )
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr and proc.stderr.count("\n") == 1
+    assert "[program] T" in proc.stderr

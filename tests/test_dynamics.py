@@ -1,0 +1,75 @@
+"""Eqs. 8-9 and 10-12 against MuJoCo's inverse dynamics, and the derivatives the solver uses."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import MODELS, random_states
+
+from pipeline.errors import InputError
+from pipeline.robot import MujocoDynamics, analytic_dynamics, load_robot
+
+
+@pytest.mark.parametrize("name", ["arm2r", "arm3r"])
+def test_analytic_equations_agree_with_mj_inverse(name, request):
+    robot = request.getfixturevalue(name)
+    q, qd, qdd = random_states(robot.n, 2000, seed=1)
+    tau_a = analytic_dynamics(robot, check=False).torque(q, qd, qdd)
+    tau_m = MujocoDynamics(robot).torque(q, qd, qdd)
+    assert np.max(np.abs(tau_m)) > 10  # the states are not trivial
+    assert np.max(np.abs(tau_a - tau_m)) < 1e-9
+
+
+@pytest.mark.parametrize("name", ["arm2r", "arm3r"])
+def test_complex_step_jacobian_matches_mujoco_differences(name, request):
+    robot = request.getfixturevalue(name)
+    q, qd, qdd = random_states(robot.n, 20, seed=2)
+    _, Da = analytic_dynamics(robot).jacobian(q, qd, qdd)
+    _, Dm = MujocoDynamics(robot).jacobian(q, qd, qdd)
+    assert np.max(np.abs(Da - Dm)) < 1e-6 * np.max(np.abs(Da))
+    # d tau / d qdd is the mass matrix: symmetric
+    M = Da[:, 2]  # (n, n, N)
+    assert np.max(np.abs(M - M.transpose(1, 0, 2))) < 1e-10
+
+
+def test_second_derivatives_match_differences_of_the_jacobian(arm3r):
+    dyn = analytic_dynamics(arm3r)
+    q, qd, qdd = random_states(3, 5, seed=3)
+    _, _, H = dyn.hessian(q, qd, qdd)
+    h = 1e-6
+    for order in range(3):
+        for j in range(3):
+            z = [q.copy(), qd.copy(), qdd.copy()]
+            zm = [q.copy(), qd.copy(), qdd.copy()]
+            z[order][j] += h
+            zm[order][j] -= h
+            fd = (dyn.jacobian(*z)[1] - dyn.jacobian(*zm)[1]) / (2 * h)
+            assert np.max(np.abs(H[:, :, :, order, j] - fd)) < 1e-5 * (1 + np.max(np.abs(fd)))
+
+
+def test_analytic_dynamics_refuse_a_model_they_do_not_describe(tmp_path: Path):
+    # the 2R arm with joint damping: Eqs. 8-9 no longer give the torques
+    xml = (MODELS / "arm2r.xml").read_text().replace('damping="0"', 'damping="0.5"')
+    path = tmp_path / "damped.xml"
+    path.write_text(xml)
+    robot = load_robot(path)
+    with pytest.raises(InputError, match="do not describe this model"):
+        analytic_dynamics(robot)
+    # MuJoCo's inverse dynamics include the damping: tau changes by 0.5 qd exactly
+    q, qd, qdd = random_states(2, 10, seed=4)
+    plain = MujocoDynamics(load_robot(MODELS / "arm2r.xml")).torque(q, qd, qdd)
+    assert np.allclose(MujocoDynamics(robot).torque(q, qd, qdd) - plain, 0.5 * qd, atol=1e-9)
+
+
+def test_models_with_free_or_ball_joints_are_refused(tmp_path: Path):
+    path = tmp_path / "free.xml"
+    path.write_text(
+        "<mujoco><worldbody><body><freejoint name='f'/><geom size='.1'/></body></worldbody></mujoco>"
+    )
+    with pytest.raises(InputError, match="'f' is a free joint"):
+        load_robot(path)
+    path.write_text(
+        "<mujoco><worldbody><body><joint name='b' type='ball'/><geom size='.1'/></body></worldbody></mujoco>"
+    )
+    with pytest.raises(InputError, match="'b' is a ball joint"):
+        load_robot(path)

@@ -1,0 +1,53 @@
+"""The compiled MJCF models carry the thesis's parameters (section 3.2, 4.2, appendix READIN)."""
+
+import mujoco
+import numpy as np
+import pytest
+
+from pipeline.robot import arm2r_params, arm3r_params
+
+
+def test_arm2r_parameters_match_the_appendix(arm2r):
+    p = arm2r_params(arm2r)
+    # appendix READIN: A1 = A2 = .6096, M1 = 4.536, M2 = ME = 3.175, G = 9.806
+    assert p.a1 == pytest.approx(0.6096, abs=1e-12)
+    assert p.a2 == pytest.approx(0.6096, abs=1e-12)
+    assert p.m1 == pytest.approx(4.536, abs=1e-12)
+    assert p.m2 == pytest.approx(3.175 + 3.175, abs=1e-12)
+    assert p.l1 == pytest.approx(0.6096 / 2, abs=1e-12)
+    assert p.l2 == pytest.approx((3.175 * 0.3048 + 3.175 * 0.6096) / 6.35, abs=1e-12)  # LEQ2
+    assert p.g == pytest.approx(9.806, abs=1e-12)
+    # section 3.2 prints I1 = 0.1405, I2 = 0.2458 (4 figures); the appendix computes them
+    assert pytest.approx(0.1405, abs=5e-5) == p.I1
+    assert pytest.approx(0.2458, abs=5e-5) == p.I2
+    assert pytest.approx(4.536 / 12 * 0.6096**2, rel=1e-6) == p.I1
+    leq2 = 0.4572
+    i2 = 3.175 / 12 * 0.6096**2 + 3.175 * (leq2 - 0.3048) ** 2 + 3.175 * (0.6096 - leq2) ** 2
+    assert pytest.approx(i2, rel=1e-6) == p.I2
+
+
+def test_arm3r_parameters_match_section_4_2(arm3r):
+    p = arm3r_params(arm3r)
+    assert (p.a1, p.a2, p.a3) == pytest.approx((0.6096, 0.6096, 0.6096), abs=1e-12)
+    assert (p.l2, p.l3) == pytest.approx((0.3048, 0.4432), abs=1e-12)
+    assert (p.m2, p.m3) == pytest.approx((12.02, 22.02), abs=1e-12)
+    assert pytest.approx(0.0126, abs=1e-12) == p.I33_1
+    assert pytest.approx((0.0126, 0.3785, 0.3785), abs=1e-12) == (p.I11_2, p.I22_2, p.I33_2)
+    assert pytest.approx((0.0231, 0.8857, 0.8857), abs=1e-12) == (p.I11_3, p.I22_3, p.I33_3)
+    m = arm3r.model
+    b1 = int(m.jnt_bodyid[0])
+    assert m.body_mass[b1] == pytest.approx(12.02) and m.body_ipos[b1][2] == pytest.approx(0.3048)
+
+
+@pytest.mark.parametrize("name", ["arm2r", "arm3r"])
+def test_visual_geometry_adds_no_mass(name, request):
+    robot = request.getfixturevalue(name)
+    m = robot.model
+    # every moving body's mass is exactly its <inertial> mass: geoms contribute nothing
+    masses = {"arm2r": [4.536, 6.35], "arm3r": [12.02, 12.02, 22.02]}[name]
+    assert m.body_mass[1:] == pytest.approx(masses, abs=1e-12)
+    assert m.ngeom > len(masses)  # there are visual geoms
+    assert np.all(m.geom_contype == 0) and np.all(m.geom_conaffinity == 0)
+    assert m.nu == robot.n and np.all(m.actuator_gear[:, 0] == 1.0)
+    sid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "end_effector")
+    assert sid >= 0 and robot.site == "end_effector"
