@@ -1,0 +1,94 @@
+"""Sampled motions as plain data, and the arm's kinematics along them.
+
+A :class:`Trajectory` is what every later stage consumes (simulation, comparison, logs,
+figures): times, joint states and torques per joint, and the end-effector path. Kinematic
+quantities come from MuJoCo's forward kinematics of the same compiled model the dynamics use.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from pipeline.robot import Dynamics, Robot
+
+
+@dataclass
+class Trajectory:
+    """One sampled motion. Arrays are joint-first: ``q[i, k]`` is joint i at time ``t[k]``.
+
+    Units: seconds; rad, rad/s, rad/s^2 (m, m/s, m/s^2 for slide joints); torques N m (N).
+    ``ee`` is the end-effector site's position in the world frame, shape ``(3, N)``, metres.
+    ``tau_analytic`` is set when a second torque (e.g. Eqs. 8-12 along a simulated plan) is
+    carried for comparison.
+    """
+
+    name: str
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    tau: np.ndarray
+    joint_names: tuple[str, ...]
+    ee: np.ndarray
+    tau_analytic: np.ndarray | None = None
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def n(self) -> int:
+        return self.q.shape[0]
+
+    @property
+    def T(self) -> float:
+        return float(self.t[-1] - self.t[0])
+
+
+def end_effector_path(robot: Robot, q: np.ndarray) -> np.ndarray:
+    """World position of the end-effector site (or the last body) at each column of q: (3, N)."""
+    m = robot.model
+    d = mujoco.MjData(m)
+    q = np.atleast_2d(np.asarray(q, dtype=float))
+    out = np.empty((3, q.shape[1]))
+    sid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, robot.site) if robot.site else -1
+    for k in range(q.shape[1]):
+        d.qpos[:] = q[:, k]
+        mujoco.mj_kinematics(m, d)
+        out[:, k] = d.site_xpos[sid] if sid >= 0 else d.xpos[m.nbody - 1]
+    return out
+
+
+def link_frames(robot: Robot, q: np.ndarray) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """World pose of every body along q: name -> (positions (N, 3), quaternions wxyz (N, 4))."""
+    m = robot.model
+    d = mujoco.MjData(m)
+    q = np.atleast_2d(np.asarray(q, dtype=float))
+    N = q.shape[1]
+    pos = np.empty((m.nbody, N, 3))
+    quat = np.empty((m.nbody, N, 4))
+    for k in range(N):
+        d.qpos[:] = q[:, k]
+        mujoco.mj_kinematics(m, d)
+        pos[:, k] = d.xpos
+        quat[:, k] = d.xquat
+    names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, b) or f"body{b}" for b in range(m.nbody)]
+    return {names[b]: (pos[b], quat[b]) for b in range(1, m.nbody)}
+
+
+def from_states(
+    name: str, robot: Robot, dyn: Dynamics, t: np.ndarray, z: np.ndarray, **meta
+) -> Trajectory:
+    """A trajectory from sampled joint states ``z = (q, qd, qdd)`` of shape ``(3, n, N)``."""
+    tau = dyn.torque(z[0], z[1], z[2])
+    return Trajectory(
+        name=name,
+        t=np.asarray(t, dtype=float),
+        q=z[0],
+        qd=z[1],
+        qdd=z[2],
+        tau=tau,
+        joint_names=robot.joint_names,
+        ee=end_effector_path(robot, z[0]),
+        meta=dict(meta),
+    )
