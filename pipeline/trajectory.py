@@ -76,9 +76,7 @@ def link_frames(robot: Robot, q: np.ndarray) -> dict[str, tuple[np.ndarray, np.n
     return {names[b]: (pos[b], quat[b]) for b in range(1, m.nbody)}
 
 
-def from_states(
-    name: str, robot: Robot, dyn: Dynamics, t: np.ndarray, z: np.ndarray, **meta
-) -> Trajectory:
+def from_states(name: str, robot: Robot, dyn: Dynamics, t: np.ndarray, z: np.ndarray, **meta) -> Trajectory:
     """A trajectory from sampled joint states ``z = (q, qd, qdd)`` of shape ``(3, n, N)``."""
     tau = dyn.torque(z[0], z[1], z[2])
     return Trajectory(
