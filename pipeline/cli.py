@@ -37,14 +37,10 @@ def _finite_float(text: str) -> float:
     return v
 
 
-def _family_help() -> str:
-    return "; ".join(f"{name}: {fam.description}" for name, fam in FAMILIES.items())
-
-
 def _add_program_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("task", help="task file (TOML)")
     p.add_argument("--n-terms", type=int, help="terms added to the base, per joint (0 = base only)")
-    p.add_argument("--terms", metavar="FAMILY", help=f"term family: {_family_help()}")
+    p.add_argument("--terms", metavar="FAMILY", help=f"term family: {', '.join(FAMILIES)} (described above)")
     p.add_argument("--base", help="base function: half-cosine (appendix) or cubic (Eq. 18)")
     p.add_argument("--objective", help="effort | abs | peak | energy (thesis objectives 1-4)")
     p.add_argument("--dynamics", help="analytic (Eqs. 8-12) or mujoco (mj_inverse)")
@@ -167,8 +163,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "solve",
         help="optimise a task's motion program (Ritz expansion + SUMT)",
-        description="Optimise a task's motion program. Flags override the task file. "
-        f"Term families: {_family_help()}.",
+        description="Optimise a task's motion program. Flags override the task file.\n\nterm families:\n"
+        + "\n".join(f"  {name:<9} {fam.description}" for name, fam in FAMILIES.items()),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     _add_program_flags(p)
     p.set_defaults(func=cmd_solve)

@@ -19,34 +19,52 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
+from numpy.polynomial import Legendre
 from numpy.polynomial import polynomial as P
+from scipy.interpolate import BSpline
 
 from pipeline.errors import InputError
 
 MAX_ORDER = 3  # derivatives of g needed: 0..2 for q, qd, qdd, and 3 for d(qdd)/dT at fixed t
 
-# g(j, s) -> array (MAX_ORDER + 1, len(s)) of g_j^(k)(s), k = 0..3, for term j = 1, 2, ...
-ShapeFn = Callable[[int, np.ndarray], np.ndarray]
+# shapes(m, s) -> array (MAX_ORDER + 1, m, len(s)) of g_j^(k)(s), k = 0..3, for terms j = 1..m
+# (a family may depend on m as a whole, as B-splines do through their knots)
+ShapesFn = Callable[[int, np.ndarray], np.ndarray]
 
 
 @dataclass(frozen=True)
 class TermFamily:
-    """A family of Ritz terms ``phi_j = T**power(j) * shape_j(t/T)``, j = 1, 2, ..."""
+    """A family of Ritz terms ``phi_j = T**power(j) * shape_j(t/T)``, j = 1, 2, ..., m."""
 
     name: str
     description: str
-    shape: ShapeFn
+    shapes: ShapesFn
     power: Callable[[int], int]
 
     def derivatives(self, m: int, s: np.ndarray, T: float) -> ScaledBasis:
         """Terms 1..m at normalised times ``s``: values and derivatives, see :class:`ScaledBasis`."""
         if m == 0:
             return ScaledBasis.empty(len(s))
-        g = np.stack([self.shape(j, s) for j in range(1, m + 1)], axis=1)  # (4, m, N)
+        s = np.asarray(s, dtype=float)
+        key = (self.name, m, s.tobytes())
+        g = _SHAPE_CACHE.get(key)
+        if g is None:  # shapes depend only on the nodes: solvers reuse the same nodes every call
+            if len(_SHAPE_CACHE) >= _SHAPE_CACHE_SIZE:
+                _SHAPE_CACHE.clear()
+            g = _SHAPE_CACHE[key] = self.shapes(m, s)  # (4, m, N)
         p = np.array([self.power(j) for j in range(1, m + 1)], dtype=float)[:, None]
         return ScaledBasis.build(g, p, s, T)
+
+
+_SHAPE_CACHE: dict[tuple[str, int, bytes], np.ndarray] = {}
+_SHAPE_CACHE_SIZE = 256
+
+
+def _per_term(shape: Callable[[int, np.ndarray], np.ndarray]) -> ShapesFn:
+    return lambda m, s: np.stack([shape(j, s) for j in range(1, m + 1)], axis=1)
 
 
 @dataclass(frozen=True)
@@ -98,20 +116,92 @@ def _poly_shape(j: int, s: np.ndarray) -> np.ndarray:
     return _poly_derivatives(coef, s)
 
 
+@lru_cache(maxsize=64)
+def _legendre_term(j: int) -> tuple[Legendre, ...]:
+    # g_j'' = sqrt(2n+1) P_n(2s-1) with n = j+1 >= 2, integrated twice from s = 0. P_n is orthogonal
+    # to 1 and s, so g_j and g_j' vanish at s = 1 too; the g_j'' are orthonormal on [0, 1].
+    n = j + 1
+    g = Legendre.basis(n, domain=[0.0, 1.0]).integ(2, lbnd=0.0) * np.sqrt(2 * n + 1)
+    return (g, *(g.deriv(k) for k in range(1, MAX_ORDER + 1)))
+
+
+def _legendre_shape(j: int, s: np.ndarray) -> np.ndarray:
+    return np.stack([f(s) for f in _legendre_term(j)])
+
+
+BSPLINE_DEGREE = 5  # quintic: accelerations, hence torques, are C^2 across knots
+
+
+@lru_cache(maxsize=32)
+def _bspline_basis(m: int) -> list[BSpline]:
+    """m clamped B-splines on uniform knots that vanish with their slope at both ends.
+
+    A clamped spline of degree p on K interior knots has K + p + 1 basis functions; the first two
+    and last two are the only ones with a value or slope at an end, so they are dropped.
+    """
+    p = min(BSPLINE_DEGREE, m + 3)
+    K = m + 3 - p
+    inner = np.linspace(0.0, 1.0, K + 2)[1:-1]
+    knots = np.concatenate([np.zeros(p + 1), inner, np.ones(p + 1)])
+    count = len(knots) - p - 1
+    return [BSpline(knots, np.eye(count)[i], p, extrapolate=False) for i in range(2, count - 2)]
+
+
+def _bspline_shapes(m: int, s: np.ndarray) -> np.ndarray:
+    basis = _bspline_basis(m)
+    out = np.stack([np.stack([np.nan_to_num(b(s, nu=k)) for b in basis]) for k in range(MAX_ORDER + 1)])
+    return out
+
+
+def _harmonic_shape(j: int, s: np.ndarray) -> np.ndarray:
+    # odd j: the thesis's symmetric term 1 - cos(2 k pi s), k = (j+1)/2; even j: the antisymmetric
+    # sin(2 k pi s) - k sin(2 pi s), k = j/2 + 1, which also vanishes with its slope at both ends
+    if j % 2:
+        return _trig_shape((j + 1) // 2, s)
+    k = j // 2 + 1
+    out = np.zeros((MAX_ORDER + 1, len(s)))
+    for freq, amp in ((2 * np.pi * k, 1.0), (2 * np.pi, -float(k))):
+        sn, c = np.sin(freq * s), np.cos(freq * s)
+        out += amp * np.stack([sn, freq * c, -(freq**2) * sn, -(freq**3) * c])
+    return out
+
+
 FAMILIES: dict[str, TermFamily] = {
     "trig": TermFamily(
         "trig",
-        "thesis Eq. 23: 1 - cos(2 j pi t/T); symmetric about T/2, so not complete",
-        _trig_shape,
+        "thesis Eq. 23: 1 - cos(2 j pi t/T); all symmetric about T/2, so not complete",
+        _per_term(_trig_shape),
         lambda j: 0,
     ),
     "poly": TermFamily(
         "poly",
-        "thesis Eq. 20: t^(1+j) (T-t)^2; complete, but ill-conditioned as terms grow",
-        _poly_shape,
+        "thesis Eq. 20: t^(1+j) (T-t)^2; complete, ill-conditioned as terms grow",
+        _per_term(_poly_shape),
         lambda j: 3 + j,
     ),
+    "legendre": TermFamily(
+        "legendre",
+        "recommended: T^2 times the double integral of a Legendre polynomial; the space of Eq. 20, "
+        "with orthonormal accelerations, so complete and well conditioned (weights in rad/s^2)",
+        _per_term(_legendre_shape),
+        lambda j: 2,
+    ),
+    "bspline": TermFamily(
+        "bspline",
+        "clamped quintic B-splines on uniform knots without the end functions; complete as "
+        "terms grow, local support (weights in rad)",
+        _bspline_shapes,
+        lambda j: 0,
+    ),
+    "harmonic": TermFamily(
+        "harmonic",
+        "the trig terms interleaved with antisymmetric sin(2 k pi t/T) - k sin(2 pi t/T); "
+        "complete, but converges slowly (weights in rad)",
+        _per_term(_harmonic_shape),
+        lambda j: 0,
+    ),
 }
+RECOMMENDED_FAMILY = "legendre"
 
 BASES = ("half-cosine", "cubic")
 

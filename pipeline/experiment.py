@@ -71,6 +71,7 @@ def program_spec(task: Task, boundary: Boundary) -> ProgramSpec:
         nodes=p.nodes,
         romberg_rtol=p.romberg_rtol,
         peak_nodes=p.peak_nodes,
+        hessian=p.hessian,
     )
 
 

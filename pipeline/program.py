@@ -45,6 +45,7 @@ OBJECTIVES = {
 }
 OBJECTIVE_NUMBER = {"effort": 1, "abs": 2, "peak": 3, "energy": 4}
 QUADRATURES = ("gauss-legendre", "romberg")
+HESSIANS = ("auto", "exact", "gauss-newton")
 
 PEAK_DENSE_SAMPLES = 4001  # grid on which the true peak torque is sought after a solve
 PEAK_EXCHANGE_ROUNDS = 8
@@ -66,11 +67,14 @@ class ProgramSpec:
     T_min: float = 0.0  # free T: T > T_min
     T_max: float | None = None  # free T: T < T_max
     quadrature: str = "gauss-legendre"
-    nodes: int = 64  # Gauss-Legendre nodes (objectives effort, abs, energy)
+    nodes: int = 0  # Gauss-Legendre nodes (objectives effort, abs, energy); 0: automatic
     romberg_rtol: float = 1e-3  # the appendix's EPSINT
     peak_nodes: int = 101  # Chebyshev-Lobatto nodes for the peak objective's constraints
+    hessian: str = "auto"  # Newton steps: "exact", "gauss-newton" (objective 1 only), "auto"
 
     def __post_init__(self) -> None:
+        if self.hessian not in HESSIANS:
+            raise InputError(f"unknown hessian {self.hessian!r}: expected one of {', '.join(HESSIANS)}")
         if self.objective not in OBJECTIVES:
             raise InputError(f"unknown objective {self.objective!r}: expected one of {', '.join(OBJECTIVES)}")
         if self.terms not in FAMILIES:
@@ -165,7 +169,7 @@ def objective_value(
     if objective == "peak":
         s = np.linspace(0.0, 1.0, PEAK_DENSE_SAMPLES)
         return float(np.max(_refined_peaks(spec, dyn, weights, T, s)[0]))
-    rule = ABS_REFERENCE if objective == "abs" else quadrature.gauss_legendre(max(spec.nodes, 96))
+    rule = ABS_REFERENCE if objective == "abs" else quadrature.gauss_legendre(max(auto_nodes(spec), 96))
     z = states(spec, weights, T, rule.s * T)
     tau = dyn.torque(z[0], z[1], z[2])
     integrand = {"effort": tau**2, "abs": np.abs(tau), "energy": tau * z[1]}[objective].sum(axis=0)
@@ -178,7 +182,8 @@ def _abs_torque(spec, dyn, weights, T, s) -> np.ndarray:
 
 
 def _local_peaks(spec, dyn, weights, T, s) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Every local maximum of each |tau_i| on the grid s, refined by golden-section search.
+    """Every local maximum of each |tau_i| on the grid s, refined by a parabola through the grid
+    maximum and its neighbours (error ~ h^3 for a grid spacing h) and one evaluation at its vertex.
 
     Returns (joint index, normalised time, value) arrays, one entry per local maximum.
     """
@@ -187,22 +192,21 @@ def _local_peaks(spec, dyn, weights, T, s) -> tuple[np.ndarray, np.ndarray, np.n
     left = np.concatenate([np.full((n, 1), -np.inf), a[:, :-1]], axis=1)
     right = np.concatenate([a[:, 1:], np.full((n, 1), -np.inf)], axis=1)
     joint, k = np.nonzero((a >= left) & (a >= right))
-    lo = s[np.maximum(k - 1, 0)]
-    hi = s[np.minimum(k + 1, N - 1)]
-    gr = (math.sqrt(5.0) - 1.0) / 2.0
-    rows = np.arange(len(k))
-    for _ in range(40):  # bracket shrinks by 0.618 each time: 40 steps, ~1e-8 of a grid cell
-        m1, m2 = hi - gr * (hi - lo), lo + gr * (hi - lo)
-        v1 = _abs_torque(spec, dyn, weights, T, m1)[joint, rows]
-        v2 = _abs_torque(spec, dyn, weights, T, m2)[joint, rows]
-        first = v1 > v2
-        hi = np.where(first, m2, hi)
-        lo = np.where(first, lo, m1)
-    mid = 0.5 * (lo + hi)
-    v = _abs_torque(spec, dyn, weights, T, mid)[joint, rows]
-    keep = v >= a[joint, k]  # refinement can only help; ends stay at the grid value otherwise
-    at = np.where(keep, mid, s[k])
-    return joint, at, np.where(keep, v, a[joint, k])
+    inner = (k > 0) & (k < N - 1)
+    at = s[k].copy()
+    value = a[joint, k].copy()
+    if np.any(inner):
+        ji, ki = joint[inner], k[inner]
+        y0, y1, y2 = a[ji, ki - 1], a[ji, ki], a[ji, ki + 1]
+        h = s[ki + 1] - s[ki]  # uniform grid
+        curv = y0 - 2 * y1 + y2
+        shift = np.where(curv < 0, 0.5 * h * (y0 - y2) / np.where(curv < 0, curv, 1.0), 0.0)
+        cand = np.clip(s[ki] + shift, s[ki - 1], s[ki + 1])
+        v = _abs_torque(spec, dyn, weights, T, cand)[ji, np.arange(len(ki))]
+        better = v > y1  # refinement can only help
+        at[inner] = np.where(better, cand, s[ki])
+        value[inner] = np.where(better, v, y1)
+    return joint, at, value
 
 
 def _refined_peaks(spec, dyn, weights, T, s) -> tuple[np.ndarray, np.ndarray]:
@@ -229,8 +233,17 @@ class MotionNLP:
     ``nodes`` are normalised times; ``weights`` their quadrature weights (integral objectives).
     """
 
-    def __init__(self, spec: ProgramSpec, dyn: Dynamics, nodes: np.ndarray, weights: np.ndarray | None):
+    def __init__(
+        self,
+        spec: ProgramSpec,
+        dyn: Dynamics,
+        nodes: np.ndarray,
+        weights: np.ndarray | None,
+    ):
         self.spec = spec
+        # objective 1 is a sum of squares: Gauss-Newton steps need no second derivatives of the
+        # torques and converge in a few more, much cheaper, iterations (spec.hessian = "auto")
+        self.gauss_newton = spec.hessian in ("auto", "gauss-newton")
         self.dyn = dyn
         self.exp = spec.expansion()
         self.s = np.asarray(nodes, dtype=float)
@@ -279,6 +292,17 @@ class MotionNLP:
         Z = base.value + np.einsum("ij,djk->dik", c, terms.value)
         return Z, basis
 
+    def _J(self, c: np.ndarray, basis, D: np.ndarray) -> np.ndarray:
+        """d tau / dx over the core variables, (n, N, nv), from D = d tau / dz (n, 3, n, N)."""
+        base, terms = basis
+        n, N = self.n_joints, len(self.s)
+        Jc = np.einsum("idlk,djk->iklj", D, terms.value).reshape(n, N, self.nc)
+        if self.iT is None:
+            return Jc
+        dZ = base.dT + np.einsum("ij,djk->dik", c, terms.dT)
+        JT = np.einsum("idlk,dlk->ik", D, dZ)
+        return np.concatenate([Jc, JT[:, :, None]], axis=2)
+
     def _G(self, c: np.ndarray, basis) -> np.ndarray:
         """dZ/dx over the core variables: (3, n, N, nv)."""
         base, terms = basis
@@ -313,16 +337,17 @@ class MotionNLP:
             nan = np.full(self._n_constraints(), -1.0)
             return sumt.Evaluation(f=math.inf, g=nan, h=np.zeros(0))
         Z, basis = self._states(c, T)
+        H = None
         if order == 0:
             tau = self.dyn.torque(Z[0], Z[1], Z[2])
-            D = H = None
-        elif order == 1:
-            tau, D = self.dyn.jacobian(Z[0], Z[1], Z[2])
-            H = None
+            D = None
         else:
+            tau, D = self.dyn.jacobian(Z[0], Z[1], Z[2])
+        J = self._J(c, basis, D) if order >= 1 else None  # (n, N, nv)
+        exact = order >= 2 and not (self.gauss_newton and spec.objective == "effort")
+        G = self._G(c, basis) if (exact or (order >= 1 and spec.objective == "energy")) else None
+        if order >= 2 and exact and H is None:
             tau, D, H = self.dyn.hessian(Z[0], Z[1], Z[2])
-        G = self._G(c, basis) if order >= 1 else None
-        J = np.einsum("idlk,dlka->ika", D, G) if order >= 1 else None  # (n, N, nv)
 
         def tau_hess(lam: np.ndarray, mu_extra: np.ndarray | None = None) -> np.ndarray:
             """sum_ik lam_ik d2 tau_ik / dx dx (+ mu_extra . d2Z) over core variables."""
@@ -383,9 +408,13 @@ class MotionNLP:
             ev.dg = np.zeros((0, self.n))
             ev.dh = np.zeros((0, self.n))
         if order >= 2:
+            exact = not self.gauss_newton
 
             def hess(sigma, mu_g, mu_h):
-                H = 2.0 * np.einsum("k,ika,ikb->ab", w, J, J) + tau_hess(2.0 * w * tau)
+                Jw = (J * np.sqrt(w)[None, :, None]).reshape(tau.size, self.nv)
+                H = 2.0 * (Jw.T @ Jw)  # Gauss-Newton part; the rest is the torques' curvature
+                if exact:
+                    H = H + tau_hess(2.0 * w * tau)
                 H = T * H
                 if self.iT is not None:
                     H[self.iT, :] += dS
@@ -491,10 +520,43 @@ class MotionNLP:
 # ---------------------------------------------------------------------------------------------
 
 
-def _integral_rule(spec: ProgramSpec, level: int | None = None) -> quadrature.Rule:
+AUTO_NODES_RTOL = 1e-10  # automatic Gauss-Legendre nodes: doubling them changes f by less
+ABS_NODES = 64  # |tau| has kinks: a fixed, generous rule (the value is re-integrated anyway)
+
+
+def auto_nodes(spec: ProgramSpec) -> int:
+    """The first Gauss-Legendre rule tried: spec.nodes, or one growing with the terms."""
+    if spec.nodes:
+        return spec.nodes
+    if spec.objective == "abs":
+        return ABS_NODES
+    per_term = 4 if spec.terms in ("trig", "harmonic") else 2  # oscillating terms need more
+    return 24 + per_term * spec.n_terms
+
+
+def _integral_rule(spec: ProgramSpec, size: int | None = None) -> quadrature.Rule:
+    """The rule of an integral objective: Romberg at a level, or Gauss-Legendre with N nodes."""
     if spec.quadrature == "romberg":
-        return quadrature.romberg(level if level is not None else quadrature.ROMBERG_MIN_LEVEL)
-    return quadrature.gauss_legendre(spec.nodes)
+        return quadrature.romberg(size if size is not None else quadrature.ROMBERG_MIN_LEVEL)
+    return quadrature.gauss_legendre(size if size is not None else auto_nodes(spec))
+
+
+def _rule_size_at(spec: ProgramSpec, dyn: Dynamics, c: np.ndarray, T: float, size: int) -> int:
+    """The rule size the solution at (c, T) needs: Romberg's adaptive level (the appendix's
+    test), or for automatic Gauss-Legendre, twice the nodes until doubling changes f < 1e-10."""
+    if spec.quadrature == "romberg":
+        return _romberg_level_at(spec, dyn, c, T)
+    if spec.nodes or spec.objective == "abs":
+        return size
+    exp = spec.expansion()
+    values = []
+    for N in (size, 2 * size):
+        rule = quadrature.gauss_legendre(N)
+        z = exp.evaluate(c, T, rule.s * T)
+        tau = dyn.torque(z[0], z[1], z[2])
+        integrand = tau**2 if spec.objective == "effort" else tau * z[1]
+        values.append(float(rule.integrate(integrand.sum(axis=0), T)))
+    return size if abs(values[1] - values[0]) <= AUTO_NODES_RTOL * (1.0 + abs(values[1])) else 2 * size
 
 
 def _romberg_level_at(spec: ProgramSpec, dyn: Dynamics, c: np.ndarray, T: float) -> int:
@@ -552,22 +614,25 @@ def solve(
             iterations += res.newton_iterations
             outer += res.outer_iterations
     else:
-        level = None
-        if run_spec.quadrature == "romberg":
-            level = _romberg_level_at(run_spec, dyn, c0, T0)
-        rule = _integral_rule(run_spec, level)
+        size = (
+            _romberg_level_at(run_spec, dyn, c0, T0)
+            if run_spec.quadrature == "romberg"
+            else auto_nodes(run_spec)
+        )
+        rule = _integral_rule(run_spec, size)
         nlp = MotionNLP(run_spec, dyn, rule.s, rule.w)
         res = _run(nlp, nlp.start(c0, T0), options)
         iterations, outer = res.newton_iterations, res.outer_iterations
-        # the appendix's Romberg refines per evaluation; here the level is fixed during a solve
-        # and the solve is repeated until the level at the optimum is the one it used
-        for _ in range(6 if level is not None else 0):
+        # The appendix's Romberg refines per evaluation; here a rule is fixed during a solve (so
+        # the objective is smooth) and the solve is repeated, warm, until the rule the optimum
+        # needs is the one it used. Automatic Gauss-Legendre nodes are checked the same way.
+        for _ in range(6):
             c, T, _ = nlp.split(res.x)
-            new_level = _romberg_level_at(run_spec, dyn, c, T)
-            if new_level == level:
+            needed = _rule_size_at(run_spec, dyn, c, T, size)
+            if needed == size:
                 break
-            level = new_level
-            rule = _integral_rule(run_spec, level)
+            size = needed
+            rule = _integral_rule(run_spec, size)
             nlp = MotionNLP(run_spec, dyn, rule.s, rule.w)
             res = _run(nlp, nlp.start(c, T), options)
             iterations += res.newton_iterations

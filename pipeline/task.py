@@ -18,7 +18,7 @@ from typing import Any
 
 from pipeline.errors import InputError
 from pipeline.expansion import BASES, FAMILIES
-from pipeline.program import OBJECTIVES, QUADRATURES
+from pipeline.program import HESSIANS, OBJECTIVES, QUADRATURES
 
 DYNAMICS = ("analytic", "mujoco")
 
@@ -37,9 +37,10 @@ class ProgramSettings:
     n_terms: int = 1
     objective: str = "effort"
     quadrature: str = "gauss-legendre"
-    nodes: int = 64
+    nodes: int = 0  # 0: automatic (see pipeline.program.auto_nodes)
     romberg_rtol: float = 1e-3
     peak_nodes: int = 101
+    hessian: str = "auto"
 
 
 @dataclass(frozen=True)
@@ -93,6 +94,7 @@ SCHEMA: dict[str | None, dict[str, tuple[str, bool]]] = {
         "nodes": ("posint", False),
         "romberg_rtol": ("posnumber", False),
         "peak_nodes": ("posint", False),
+        "hessian": ("str", False),
     },
     # tables read by later stages; their keys are validated where they are used
     "simulation": {},
@@ -104,6 +106,7 @@ CHOICES = {
     ("program", "terms"): tuple(FAMILIES),
     ("program", "objective"): tuple(OBJECTIVES),
     ("program", "quadrature"): QUADRATURES,
+    ("program", "hessian"): HESSIANS,
 }
 
 

@@ -32,12 +32,14 @@ def _nlp(exp, **changes):
 
 @pytest.mark.parametrize("objective", ["effort", "abs", "peak", "energy"])
 @pytest.mark.parametrize("free_T", [False, True])
-@pytest.mark.parametrize("terms", ["trig", "poly"])
+@pytest.mark.parametrize("terms", ["trig", "poly", "legendre", "bspline"])
 def test_nlp_gradient_and_hessian_are_exact(a_prime, objective, free_T, terms):
     base = "cubic" if terms == "poly" else "half-cosine"
-    nlp = _nlp(a_prime, objective=objective, free_T=free_T, n_terms=2, terms=terms, base=base)
+    nlp = _nlp(
+        a_prime, objective=objective, free_T=free_T, n_terms=2, terms=terms, base=base, hessian="exact"
+    )
     rng = np.random.default_rng(0)
-    scale = 0.1 if terms == "trig" else 20.0
+    scale = {"poly": 20.0, "legendre": 1.0}.get(terms, 0.1)
     c = rng.normal(size=(2, 2)) * scale
     x = nlp.start(c, 0.71)
     if nlp.n_extra:
@@ -174,3 +176,23 @@ def test_result_object(a_prime):
         assert key in d
     assert np.array(d["weights"]).shape == (2, a_prime.spec.n_terms)
     assert r.status is program.ProgramStatus.CONVERGED and r.iterations > 0
+
+
+def test_gauss_newton_is_the_sum_of_squares_part(a_prime):
+    # objective 1 = sum_k W_k |tau_k|^2: the Gauss-Newton matrix is 2 J^T W J, and both Newton
+    # variants reach the same optimum
+    exact = program.solve(replace(a_prime.spec, n_terms=3, hessian="exact"), a_prime.dynamics)
+    gn = program.solve(replace(a_prime.spec, n_terms=3, hessian="gauss-newton"), a_prime.dynamics)
+    assert exact.converged and gn.converged
+    assert gn.objective_value == pytest.approx(exact.objective_value, rel=1e-12)
+    assert gn.weights == pytest.approx(exact.weights, abs=1e-7)
+    nlp = _nlp(a_prime, n_terms=2, hessian="gauss-newton")
+    x = nlp.start(np.full((2, 2), 0.05), 0.69)
+    ev = nlp.evaluate(x, 2)
+    c, T, _ = nlp.split(x)
+    Z, basis = nlp._states(c, T)
+    _, D = a_prime.dynamics.jacobian(Z[0], Z[1], Z[2])
+    J = nlp._J(c, basis, D)
+    assert ev.hess(1.0, np.zeros(0), np.zeros(0)) == pytest.approx(
+        2 * T * np.einsum("k,ika,ikb->ab", nlp.w, J, J)
+    )
