@@ -8,6 +8,8 @@ quantities come from MuJoCo's forward kinematics of the same compiled model the 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -90,3 +92,40 @@ def from_states(name: str, robot: Robot, dyn: Dynamics, t: np.ndarray, z: np.nda
         ee=end_effector_path(robot, z[0]),
         meta=dict(meta),
     )
+
+
+def check_trajectories(robot: Robot, trajectories: list[Trajectory]) -> None:
+    """Refuse (ValueError) what a logger cannot write: no trajectory, clashing names, no samples,
+    joints other than the robot's (link poses come from q in the model's order), bad shapes."""
+    if not trajectories:
+        raise ValueError("no trajectory to log")
+    names: set[str] = set()
+    for traj in trajectories:
+        if traj.name in names:
+            raise ValueError(f"two trajectories are named {traj.name!r}: their logs would clash")
+        names.add(traj.name)
+        N = np.shape(traj.t)[0]
+        if N == 0:
+            raise ValueError(f"trajectory {traj.name!r} has no samples")
+        n = len(traj.joint_names)
+        if tuple(traj.joint_names) != robot.joint_names:
+            raise ValueError(
+                f"trajectory {traj.name!r} has joints {tuple(traj.joint_names)}, "
+                f"the robot {robot.joint_names}"
+            )
+        shapes = {key: (n, N) for key in ("q", "qd", "qdd", "tau")} | {"ee": (3, N)}
+        if traj.tau_analytic is not None:
+            shapes["tau_analytic"] = (n, N)
+        for key, shape in shapes.items():
+            got = np.shape(getattr(traj, key))
+            if got != shape:
+                raise ValueError(f"trajectory {traj.name!r}: {key} has shape {got}, expected {shape}")
+
+
+def json_default(value: Any) -> Any:
+    """``json.dumps(default=...)`` for results that carry numpy scalars, arrays and paths."""
+    if isinstance(value, np.generic | np.ndarray):
+        return value.tolist()
+    if isinstance(value, Path):
+        return str(value)
+    raise TypeError(f"{type(value).__name__} is not JSON serialisable: {value!r}")
