@@ -151,6 +151,95 @@ def cmd_solve(args: argparse.Namespace) -> int:
     return EXIT_OK if result.converged else EXIT_NOT_CONVERGED
 
 
+def _load_result(path: str, exp) -> tuple[np.ndarray, float, dict]:
+    """Weights, T and program settings from a saved ``solve --json`` output."""
+    try:
+        with open(path, encoding="utf-8") as f:
+            saved = json.load(f)
+    except FileNotFoundError:
+        raise InputError(f"{path}: result file does not exist") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise InputError(f"{path}: not a JSON result of `solve --json`: {exc}") from None
+    if not isinstance(saved, dict):
+        raise InputError(f"{path}: not a JSON result of `solve --json` (expected an object)")
+    for key in ("weights", "T", "terms", "base"):
+        if key not in saved:
+            raise InputError(f"{path}: {key}: missing key (expected the output of `solve --json`)")
+    try:
+        weights = np.array(saved["weights"], dtype=float).reshape(exp.robot.n, -1)
+        T = float(saved["T"])
+    except (TypeError, ValueError):
+        raise InputError(
+            f"{path}: weights: expected {exp.robot.n} lists of numbers (one per joint) and a number T"
+        ) from None
+    if not (math.isfinite(T) and T > 0) or not np.all(np.isfinite(weights)):
+        raise InputError(f"{path}: T and weights must be finite, T > 0")
+    if saved["terms"] not in FAMILIES:
+        raise InputError(f"{path}: terms: unknown value {saved['terms']!r}")
+    return weights, T, {"terms": saved["terms"], "base": saved["base"], "n_terms": weights.shape[1]}
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from pipeline import simulate
+    from pipeline.task import simulation_settings
+
+    exp = _experiment(args)
+    settings = simulation_settings(exp.task)
+    controller = args.controller or settings.get("controller", "feedforward")
+    dt = args.dt if args.dt is not None else settings.get("dt", simulate.DEFAULT_DT)
+    kp = args.kp if args.kp is not None else settings.get("kp", simulate.DEFAULT_KP)
+    kd = args.kd if args.kd is not None else settings.get("kd", simulate.DEFAULT_KD)
+    for flag, value in (("--dt", dt), ("--kp", kp), ("--kd", kd)):
+        if not value > 0:
+            raise InputError(f"{flag}: must be > 0, got {value}")
+    simulate.check_simulatable(exp.robot)
+    if args.result:
+        weights, T, prog = _load_result(args.result, exp)
+        exp.spec = replace(exp.spec, **prog, T=T, free_T=False)
+        plan_info = {"source": args.result, "T": T, "weights": weights.tolist()}
+        converged = True
+    else:
+        result, _ = _solve_experiment(exp)
+        weights, T = result.weights, result.T
+        exp.spec = result.spec
+        plan_info = {
+            "objective": result.objective,
+            "objective_value": result.objective_value,
+            "T": T,
+            "weights": weights.tolist(),
+            "converged": result.converged,
+        }
+        converged = result.converged
+    sim = simulate.simulate_experiment(exp, weights, T, controller, dt, kp, kd)
+    out = {
+        "task": exp.task.name,
+        "joints": list(exp.robot.joint_names),
+        **sim.to_dict(),
+        "kp": kp,
+        "kd": kd,
+        "analytic": sim.analytic_name,
+        "plan": plan_info,
+    }
+    if args.json:
+        print(json.dumps(out))
+    else:
+        unit = ["rad" if k == "hinge" else "m" for k in exp.robot.joint_kinds]
+        print(f"task       {exp.task.name}  ({exp.task.path})")
+        print(f"plan       T = {T:.5f} s, weights from {args.result or 'a fresh solve'}")
+        print(f"controller {controller}, RK4, dt = {sim.dt:g} s (kp = {kp:g}, kd = {kd:g})")
+        print(f"torques    applied vs {sim.analytic_name} of the plan")
+        print("              joint  max |torque diff|  max |q err|   rms |q err|   end q err    end qd err")
+        for i, name in enumerate(exp.robot.joint_names):
+            print(
+                f"  {name:>17}  {sim.max_torque_error[i]:15.3e}  {sim.max_tracking_error[i]:11.3e}  "
+                f"{sim.rms_tracking_error[i]:11.3e}  {sim.end_position_error[i]:11.3e}  "
+                f"{sim.end_velocity_error[i]:11.3e}  ({unit[i]})"
+            )
+    return EXIT_OK if converged else EXIT_NOT_CONVERGED
+
+
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from pipeline import reproduce
 
@@ -169,6 +258,24 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_program_flags(p)
     p.set_defaults(func=cmd_solve)
+    p = sub.add_parser(
+        "simulate",
+        help="solve a task (or take a saved result) and replay it in MuJoCo",
+        description="Replay a motion program in MuJoCo (RK4) under inverse-dynamics torque control and "
+        "compare the applied torques with the analytic ones (Eqs. 8-12 for the thesis's arms).",
+    )
+    _add_program_flags(p)
+    p.add_argument(
+        "--controller",
+        choices=("feedforward", "computed-torque"),
+        help="feedforward: mj_inverse of the plan, open loop (default); computed-torque: "
+        "M(q)(qdd + Kd e' + Kp e) + bias",
+    )
+    p.add_argument("--dt", type=_finite_float, metavar="SECONDS", help="time step (default 0.0005 s)")
+    p.add_argument("--kp", type=_finite_float, help="computed-torque position gain, 1/s^2 (default 1e4)")
+    p.add_argument("--kd", type=_finite_float, help="computed-torque velocity gain, 1/s (default 200)")
+    p.add_argument("--result", metavar="FILE", help="a saved `solve --json` output instead of a fresh solve")
+    p.set_defaults(func=cmd_simulate)
     p = sub.add_parser("reproduce", help="run the thesis's experiments and write the report")
     p.add_argument("--out", default="outputs", help="output folder (default: outputs)")
     p.add_argument("--quick", action="store_true", help=argparse.SUPPRESS)

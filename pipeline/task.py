@@ -293,3 +293,23 @@ def with_overrides(task: Task, **changes: Any) -> Task:
     new = replace(task, program=replace(task.program, **clean), **top)
     validate_program(new)
     return new
+
+
+SIMULATION_KEYS = {"controller": "str", "dt": "posnumber", "kp": "posnumber", "kd": "posnumber"}
+CONTROLLERS = ("feedforward", "computed-torque")
+
+
+def simulation_settings(task: Task) -> dict[str, Any]:
+    """The validated ``[simulation]`` table: controller, dt (s), kp (1/s^2), kd (1/s).
+
+    Only the keys present are returned; the simulator's defaults apply to the others.
+    """
+    out: dict[str, Any] = {}
+    for key, value in task.simulation.items():
+        where = task.where("simulation", key)
+        if key not in SIMULATION_KEYS:
+            raise InputError(f"{where}: unknown key (expected one of {', '.join(SIMULATION_KEYS)})")
+        out[key] = _check(where, SIMULATION_KEYS[key], value)
+        if key == "controller" and value not in CONTROLLERS:
+            raise InputError(f"{where}: unknown value {value!r} (expected one of {', '.join(CONTROLLERS)})")
+    return out

@@ -1,0 +1,31 @@
+<!--
+  Scene for the two-link arm (menagerie style): arm2r.xml, which stays loadable on its own and
+  is the single source of the arm's physics, plus a floor, a light and a sky for viewing.
+  Nothing here has mass or collides (the arm disables contacts), so the dynamics are arm2r.xml's.
+  Joint 1 is at the origin and the arm reaches 1.22 m in every direction of the x-z plane: the
+  floor is at z = -1.3 m, below any pose. The default free camera looks along +y at that plane
+  (x to the right, z up, so angles from +x turn counter-clockwise on screen).
+-->
+<mujoco model="arm2r scene">
+  <include file="arm2r.xml"/>
+
+  <statistic center="0 0 -0.1" extent="1.4"/>
+
+  <visual>
+    <headlight diffuse="0.6 0.6 0.6" ambient="0.3 0.3 0.3" specular="0 0 0"/>
+    <rgba haze="0.15 0.25 0.35 1"/>
+    <global azimuth="90" elevation="-15"/>
+  </visual>
+
+  <asset>
+    <texture type="skybox" builtin="gradient" rgb1="0.3 0.5 0.7" rgb2="0 0 0" width="512" height="3072"/>
+    <texture type="2d" name="groundplane" builtin="checker" mark="edge" rgb1="0.2 0.3 0.4"
+      rgb2="0.1 0.2 0.3" markrgb="0.8 0.8 0.8" width="300" height="300"/>
+    <material name="groundplane" texture="groundplane" texuniform="true" texrepeat="5 5" reflectance="0.2"/>
+  </asset>
+
+  <worldbody>
+    <light name="sun" pos="0 -1 2" dir="0 0.5 -1" type="directional"/>
+    <geom name="floor" type="plane" pos="0 0 -1.3" size="0 0 0.05" material="groundplane" group="0"/>
+  </worldbody>
+</mujoco>
