@@ -240,6 +240,48 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return EXIT_OK if converged else EXIT_NOT_CONVERGED
 
 
+def cmd_standard(args: argparse.Namespace) -> int:
+    from pipeline import standard
+    from pipeline.experiment import prepare
+    from pipeline.task import load_task, with_overrides
+
+    task = load_task(args.task)
+    if args.dynamics:
+        task = with_overrides(task, dynamics=args.dynamics)
+    if args.T is not None and not args.T > 0:
+        raise InputError(f"--T: must be a positive number, got {args.T}")
+    for T in args.sweep or ():
+        if not T > 0:
+            raise InputError(f"--sweep: every traveling time must be > 0, got {T}")
+    exp = prepare(task)
+    settings = standard.settings(exp.task)
+    sweep_Ts = args.sweep if args.sweep is not None else None
+    if sweep_Ts is None and settings.T_sweep and args.T is None:
+        sweep_Ts = list(settings.T_sweep)
+    if sweep_Ts:
+        out = standard.sweep(exp, sweep_Ts, args.law, kinematics=args.kinematics)
+        best = next(r for r in out["sweep"] if r["T"] == out["best_T"])
+        out = {"task": exp.task.name, **best, **out}
+    else:
+        out = {
+            "task": exp.task.name,
+            **standard.evaluate_standard(exp, args.T, args.law, kinematics=args.kinematics).to_dict(),
+        }
+    if args.json:
+        print(json.dumps(out))
+        return EXIT_OK
+    print(f"task      {exp.task.name}  ({exp.task.path})")
+    print(f"standard  straight end-effector line, {out['law']} law ({args.kinematics} kinematics)")
+    rows = out.get("sweep") or [out]
+    print("       T [s]   objective 1   objective 2   peak |torque| per joint [N m]")
+    for r in rows:
+        peaks = " ".join(f"{v:8.3f}" for v in r["peak_torque"])
+        print(f"  {r['T']:10.4f} {r['objective_value']:13.3f} {r['abs_objective']:13.4f}   {peaks}")
+    if "best_T" in out:
+        print(f"least objective 1 at T = {out['best_T']:.4f} s")
+    return EXIT_OK
+
+
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from pipeline import reproduce
 
@@ -276,6 +318,32 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--kd", type=_finite_float, help="computed-torque velocity gain, 1/s (default 200)")
     p.add_argument("--result", metavar="FILE", help="a saved `solve --json` output instead of a fresh solve")
     p.set_defaults(func=cmd_simulate)
+    p = sub.add_parser(
+        "standard",
+        help="the industry's standard motion of a task: straight line + motion law",
+        description="The standard motion of a task (thesis section 3.7): the end effector on the straight "
+        "line between the workstations, driven by a motion law; objectives 1 and 2 and peak torques.",
+    )
+    p.add_argument("task", help="task file (TOML)")
+    p.add_argument("--T", type=_finite_float, metavar="SECONDS", help="traveling time (default: the task's)")
+    p.add_argument(
+        "--law",
+        choices=("modified-trapezoid", "quintic-joint"),
+        help="modified-trapezoid (Soni) along the line (default), or quintic-joint: a joint-space "
+        "quintic, for any arm",
+    )
+    p.add_argument(
+        "--sweep", type=_finite_float, nargs="+", metavar="T", help="evaluate at each traveling time"
+    )
+    p.add_argument(
+        "--kinematics",
+        choices=("mujoco", "thesis"),
+        default="mujoco",
+        help="Jdot qd from MuJoCo (default) or the thesis's printed Eqs. 23 / 18",
+    )
+    p.add_argument("--dynamics", help="analytic (Eqs. 8-12) or mujoco (mj_inverse)")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.set_defaults(func=cmd_standard)
     p = sub.add_parser("reproduce", help="run the thesis's experiments and write the report")
     p.add_argument("--out", default="outputs", help="output folder (default: outputs)")
     p.add_argument("--quick", action="store_true", help=argparse.SUPPRESS)

@@ -137,3 +137,49 @@ def test_a_real_process_prints_no_traceback(tmp_path):
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr and proc.stderr.count("\n") == 1
     assert "[program] T" in proc.stderr
+
+
+def test_standard_and_simulate_commands(capsys, tmp_path):
+    assert main(["standard", str(TASKS / "task_a.toml"), "--sweep", "0.5", "0.55", "0.6", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["best_T"] == 0.55 and len(out["sweep"]) == 3
+    for key in ("law", "T", "objective_value", "abs_objective", "peak_torque"):
+        assert key in out and key in out["sweep"][0]
+    assert main(["solve", str(TASKS / "task_a_prime.toml"), "--n-terms", "1", "--json"]) == 0
+    saved = tmp_path / "result.json"
+    saved.write_text(capsys.readouterr().out)
+    assert main(["simulate", str(TASKS / "task_a_prime.toml"), "--result", str(saved), "--json"]) == 0
+    sim = json.loads(capsys.readouterr().out)
+    for key in (
+        "max_torque_error",
+        "max_tracking_error",
+        "rms_tracking_error",
+        "end_position_error",
+        "end_velocity_error",
+        "controller",
+        "dt",
+    ):
+        assert key in sim
+    assert max(sim["max_torque_error"]) < 1e-6 and sim["controller"] == "feedforward"
+
+
+@pytest.mark.parametrize(
+    ("args", "words"),
+    [
+        (["simulate", str(TASKS / "task_a.toml"), "--dt", "-1"], ["--dt", "> 0"]),
+        (
+            ["simulate", str(TASKS / "task_a.toml"), "--result", "missing.json"],
+            ["missing.json", "does not exist"],
+        ),
+        (["standard", str(TASKS / "task_a.toml"), "--T", "0"], ["--T", "positive"]),
+        (["standard", str(TASKS / "task_a.toml"), "--law", "cubic"], ["--law", "cubic"]),
+        (["standard", str(ROOT / "tests" / "data" / "task_other_elbow.toml")], ["another branch"]),
+    ],
+)
+def test_bad_simulate_and_standard_input(capsys, args, words):
+    assert main(args) == 2
+    cap = capsys.readouterr()
+    lines = cap.err.strip().splitlines()
+    assert cap.out == "" and len(lines) == 1
+    for w in words:
+        assert w in lines[0]
