@@ -80,9 +80,7 @@ class ProgramSpec:
         if self.terms not in FAMILIES:
             raise InputError(f"unknown term family {self.terms!r}: expected one of {', '.join(FAMILIES)}")
         if self.quadrature not in QUADRATURES:
-            raise InputError(
-                f"unknown quadrature {self.quadrature!r}: expected one of {', '.join(QUADRATURES)}"
-            )
+            raise InputError(f"unknown quadrature {self.quadrature!r}: expected one of {', '.join(QUADRATURES)}")
         if not (math.isfinite(self.T) and self.T > 0):
             raise InputError(f"traveling time T must be a positive number of seconds, got {self.T}")
 
@@ -614,11 +612,7 @@ def solve(
             iterations += res.newton_iterations
             outer += res.outer_iterations
     else:
-        size = (
-            _romberg_level_at(run_spec, dyn, c0, T0)
-            if run_spec.quadrature == "romberg"
-            else auto_nodes(run_spec)
-        )
+        size = _romberg_level_at(run_spec, dyn, c0, T0) if run_spec.quadrature == "romberg" else auto_nodes(run_spec)
         rule = _integral_rule(run_spec, size)
         nlp = MotionNLP(run_spec, dyn, rule.s, rule.w)
         res = _run(nlp, nlp.start(c0, T0), options)
@@ -639,10 +633,10 @@ def solve(
             outer += res.outer_iterations
 
     c, T, extra = nlp.split(res.x)
-    if run_spec.objective in ("effort", "energy"):
-        value = float(res.f)  # exactly what was minimised, on the chosen rule
-    else:
-        value = objective_value(run_spec, dyn, c, T)
+    # effort and energy: exactly what was minimised, on the chosen rule; abs and peak: re-evaluated
+    # (|tau| on a composite rule, the peak between nodes)
+    exact_value = run_spec.objective in ("effort", "energy")
+    value = float(res.f) if exact_value else objective_value(run_spec, dyn, c, T)
     peaks, _ = _refined_peaks(run_spec, dyn, c, T, np.linspace(0.0, 1.0, PEAK_DENSE_SAMPLES))
     status = ProgramStatus.CONVERGED if res.converged else ProgramStatus.NOT_CONVERGED
     final_spec = replace(run_spec, T=T)

@@ -43,12 +43,41 @@ def thesis_tables() -> dict:
     return tomllib.loads(text)
 
 
+# The programs the thesis settles on and compares with the standard motion (sections 3.7, 3.8,
+# 4.4); each is one logged experiment (.mcap, .rrd) and the subject of the comparison figures.
+THESIS_EXPERIMENTS = {
+    "task_a": {
+        "task": "task_a",
+        "T": 0.45,
+        "n_terms": 1,
+        "objective": "effort",
+        "label": "A -> B at T = 0.45 s (section 3.7)",
+    },
+    "task_a_prime": {
+        "task": "task_a_prime",
+        "T": 0.69,
+        "n_terms": 2,
+        "objective": "peak",
+        "label": "A' -> B' at T = 0.69 s (section 3.8)",
+    },
+    "task_cd": {
+        "task": "task_cd",
+        "T": 0.63,
+        "n_terms": 2,
+        "objective": "effort",
+        "label": "C -> D (3R) at T = 0.63 s (section 4.4)",
+    },
+}
+BEST_FAMILY, BEST_TERMS = "legendre", 12  # the project's recommended program, for comparison
+
+
 @dataclass
 class Section:
     key: str
     title: str
     markdown: str
     data: dict = field(default_factory=dict)
+    files: list[str] = field(default_factory=list)  # written, relative to the output folder
 
 
 @dataclass
@@ -70,6 +99,60 @@ class Context:
             exp = self.experiments[task]
             self.cache[key] = program.solve(replace(exp.spec, **changes), exp.dynamics, c0, T0)
         return self.cache[key]
+
+    def optimal(self, key: str) -> program.ProgramResult:
+        """The thesis's chosen program of an experiment (trig terms, appendix base)."""
+        e = THESIS_EXPERIMENTS[key]
+        return self.solve(
+            e["task"],
+            T=e["T"],
+            free_T=False,
+            n_terms=e["n_terms"],
+            objective=e["objective"],
+            terms="trig",
+            base="half-cosine",
+        )
+
+    def best_known(self, key: str, objective: str = "effort") -> program.ProgramResult:
+        """The project's recommended program at the experiment's T."""
+        e = THESIS_EXPERIMENTS[key]
+        return self.solve(
+            e["task"],
+            T=e["T"],
+            free_T=False,
+            n_terms=BEST_TERMS,
+            objective=objective,
+            terms=BEST_FAMILY,
+            base="half-cosine",
+        )
+
+    def standard(self, key: str, T: float | None = None, kinematics: str = "mujoco"):
+        """The standard motion's objectives for an experiment (memoised)."""
+        from pipeline import standard
+
+        e = THESIS_EXPERIMENTS[key]
+        T = e["T"] if T is None else T
+        k = ("standard", key, T, kinematics)
+        if k not in self.cache:
+            self.cache[k] = standard.evaluate_standard(self.experiments[e["task"]], T, kinematics=kinematics)
+        return self.cache[k]
+
+    def standard_trajectory(self, key: str, samples: int = 401):
+        from pipeline import standard
+
+        e = THESIS_EXPERIMENTS[key]
+        k = ("standard_trajectory", key, samples)
+        if k not in self.cache:
+            self.cache[k] = standard.to_trajectory(self.experiments[e["task"]], e["T"], samples=samples)
+        return self.cache[k]
+
+    def programs(self) -> list[tuple[str, program.ProgramResult]]:
+        """Every program solved so far, with the task it belongs to."""
+        return [
+            (key[0], r)
+            for key, r in self.cache.items()
+            if isinstance(r, program.ProgramResult) and key[0] in self.experiments
+        ]
 
     def at_weights(
         self,
@@ -739,22 +822,31 @@ def _progress(i: int, total: int, label: str, t0: float) -> None:
     print(f"[{i}/{total}] {label} ({time.perf_counter() - t0:.1f} s)", file=sys.stderr, flush=True)
 
 
-QUICK_STEPS = ("Table VI", "Table VII")  # `reproduce --quick`: the reproducible tables only (tests)
+# `reproduce --quick` (tests): the reproducible tables and the logs of the experiments they need
+QUICK_STEPS = ("Table VI", "Table VII", "Logs")
 
 
 def build_sections(ctx: Context) -> list[Section]:
+    # the later sections build on this module's Context, so they are imported here
+    from pipeline import report_outputs, report_standard, report_validation
+
     th = ctx.thesis
     steps: list[tuple[str, Callable[[], Section]]] = [
         ("Table I", lambda: _term_table(ctx, "table_I", th["table_I"])),
         ("Table II", lambda: table_ii(ctx, th["table_II"])),
         ("Table III", lambda: _time_table(ctx, "table_III", th["table_III"])),
         ("Table IV", lambda: table_iv(ctx, th["table_IV"])),
+        ("Table V", lambda: report_standard.table_v(ctx)),
         ("Table VI", lambda: _time_table(ctx, "table_VI", th["table_VI"])),
         ("Table VII", lambda: _term_table(ctx, "table_VII", th["table_VII"])),
         ("Table VIII", lambda: _time_table(ctx, "table_VIII", th["table_VIII"])),
         ("Table IX", lambda: _term_table(ctx, "table_IX", th["table_IX"])),
+        ("Optimal against standard", lambda: report_standard.comparisons(ctx)),
         ("Evidence", lambda: _why_not(ctx)),
         ("Reconciliation", lambda: reconciliation(ctx)),
+        ("Validation in MuJoCo", lambda: report_validation.validation(ctx)),
+        ("Logs", lambda: report_outputs.logs(ctx)),
+        ("Figures", lambda: report_outputs.thesis_figures(ctx)),
     ]
     if ctx.quick:
         steps = [st for st in steps if st[0] in QUICK_STEPS]
@@ -779,9 +871,10 @@ def render(sections: Sequence[Section], seconds: float) -> str:
         'weights in radians. "reproduced" means within 2 % of the thesis\'s printed value.',
         "",
         "Models: `models/arm2r.xml` (the appendix's parameters, load folded into link 2) and "
-        "`models/arm3r.xml` (section 4.2). Solver: SUMT with Newton's method, exact derivatives, "
-        "64-node Gauss-Legendre quadrature; the appendix's half-cosine base with trigonometric terms "
-        "unless a row says otherwise. Starting weights are zero unless a row says 'previous'.",
+        "`models/arm3r.xml` (section 4.2). Solver: SUMT with Newton's method (Gauss-Newton steps for "
+        "objective 1), exact derivatives, Gauss-Legendre quadrature with nodes checked by doubling; the "
+        "appendix's half-cosine base with trigonometric terms unless a row says otherwise. Starting weights "
+        "are zero unless a row says 'previous'.",
         "",
         "## Contents",
         "",
@@ -813,9 +906,15 @@ def main(out_dir: str | Path = "outputs", quick: bool = False) -> int:
     sections = build_sections(ctx)
     seconds = time.perf_counter() - t0
     report = render(sections, seconds)
-    fileio.write_text(out / "report.md", report)
-    fileio.write_json(out / "report.json", _jsonable({s.key: s.data for s in sections}))
-    print(f"wrote {out / 'report.md'} and {out / 'report.json'} in {seconds:.1f} s", file=sys.stderr)
+    files = [
+        fileio.write_text(out / "report.md", report),
+        fileio.write_json(out / "report.json", _jsonable({s.key: s.data for s in sections})),
+    ]
+    files += [out / name for s in sections for name in s.files]
+    from pipeline.report_outputs import write_manifest
+
+    manifest = write_manifest(out, files)
+    print(f"wrote {len(files)} files and {manifest} in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
     return 0
 
 
