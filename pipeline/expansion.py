@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cached_property, lru_cache
 
 import numpy as np
 from numpy.polynomial import Legendre
@@ -49,12 +49,7 @@ class TermFamily:
         if m == 0:
             return ScaledBasis.empty(len(s))
         s = np.asarray(s, dtype=float)
-        key = (self.name, m, s.tobytes())
-        g = _SHAPE_CACHE.get(key)
-        if g is None:  # shapes depend only on the nodes: solvers reuse the same nodes every call
-            if len(_SHAPE_CACHE) >= _SHAPE_CACHE_SIZE:
-                _SHAPE_CACHE.clear()
-            g = _SHAPE_CACHE[key] = self.shapes(m, s)  # (4, m, N)
+        g = cached_shapes(self.name, m, s, self.shapes)  # (4, m, N)
         p = np.array([self.power(j) for j in range(1, m + 1)], dtype=float)[:, None]
         return ScaledBasis.build(g, p, s, T)
 
@@ -63,39 +58,64 @@ _SHAPE_CACHE: dict[tuple[str, int, bytes], np.ndarray] = {}
 _SHAPE_CACHE_SIZE = 256
 
 
+def cached_shapes(name: str, m: int, s: np.ndarray, shapes: ShapesFn) -> np.ndarray:
+    """``shapes(m, s)``, memoised: shapes depend only on the nodes, which solvers reuse."""
+    key = (name, m, s.tobytes())
+    g = _SHAPE_CACHE.get(key)
+    if g is None:
+        if len(_SHAPE_CACHE) >= _SHAPE_CACHE_SIZE:
+            _SHAPE_CACHE.clear()
+        g = _SHAPE_CACHE[key] = shapes(m, s)
+    return g
+
+
 def _per_term(shape: Callable[[int, np.ndarray], np.ndarray]) -> ShapesFn:
     return lambda m, s: np.stack([shape(j, s) for j in range(1, m + 1)], axis=1)
 
 
-@dataclass(frozen=True)
 class ScaledBasis:
     """Functions ``T**p g(s)`` at nodes: ``value[k]`` is the k-th time derivative (k = 0, 1, 2).
 
     ``dT`` and ``d2T`` are first and second derivatives of ``value`` with respect to T at fixed
     ``s``; ``dT_t`` is the first derivative with respect to T at fixed ``t``. Each array has
-    shape ``(3, F, N)`` for F functions at N nodes.
+    shape ``(3, F, N)`` for F functions at N nodes; with ``coef`` (shape ``(F, n)``) the functions
+    are combined into n per-joint sums, shape ``(3, n, N)``. Each array is computed when first
+    used (a fixed-T solve never needs the T derivatives).
     """
 
-    value: np.ndarray
-    dT: np.ndarray
-    d2T: np.ndarray
-    dT_t: np.ndarray
+    def __init__(self, g: np.ndarray, p: np.ndarray, s: np.ndarray, T: float, coef: np.ndarray | None = None):
+        self._g, self._s, self._T, self._coef = g, s, T, coef
+        self._e = p[None] - np.arange(3.0)[:, None, None]  # exponent of T per derivative order
 
     @staticmethod
     def empty(N: int) -> ScaledBasis:
-        z = np.zeros((3, 0, N))
-        return ScaledBasis(z, z, z, z)
+        return ScaledBasis(np.zeros((4, 0, N)), np.zeros((0, 1)), np.zeros(N), 1.0)
 
     @staticmethod
     def build(g: np.ndarray, p: np.ndarray, s: np.ndarray, T: float) -> ScaledBasis:
-        k = np.arange(3.0)[:, None, None]
-        e = p[None] - k  # exponent of T for each derivative order, (3, F, 1)
-        gk = g[:3]
-        value = T**e * gk
-        dT = e * T ** (e - 1) * gk
-        d2T = e * (e - 1) * T ** (e - 2) * gk
-        dT_t = T ** (e - 1) * (e * gk - s * g[1:4])
-        return ScaledBasis(value, dT, d2T, dT_t)
+        return ScaledBasis(g, p, s, T)
+
+    def _combined(self, a: np.ndarray) -> np.ndarray:
+        return a if self._coef is None else np.einsum("dpk,pi->dik", a, self._coef)
+
+    @cached_property
+    def value(self) -> np.ndarray:
+        return self._combined(self._T**self._e * self._g[:3])
+
+    @cached_property
+    def dT(self) -> np.ndarray:
+        e = self._e
+        return self._combined(e * self._T ** (e - 1) * self._g[:3])
+
+    @cached_property
+    def d2T(self) -> np.ndarray:
+        e = self._e
+        return self._combined(e * (e - 1) * self._T ** (e - 2) * self._g[:3])
+
+    @cached_property
+    def dT_t(self) -> np.ndarray:
+        e = self._e
+        return self._combined(self._T ** (e - 1) * (e * self._g[:3] - self._s * self._g[1:4]))
 
 
 def _trig_shape(j: int, s: np.ndarray) -> np.ndarray:
@@ -274,19 +294,17 @@ class Expansion:
     def base_basis(self, s: np.ndarray, T: float) -> ScaledBasis:
         """The base of every joint: arrays of shape ``(3, n, N)``."""
         b = self.boundary
+        s = np.asarray(s, dtype=float)
         if self.base == "half-cosine":
-            g = _half_cosine_shapes(s)  # coefficients q0, qT
+            g = cached_shapes(self.base, 2, s, lambda m, s: _half_cosine_shapes(s))  # for q0, qT
             coef = np.stack([b.q0, b.qT])  # (2, n)
             p = np.zeros((2, 1))
         else:
-            g = _hermite_shapes(s)
+            g = cached_shapes(self.base, 4, s, lambda m, s: _hermite_shapes(s))
             coef = np.stack([b.q0, b.qT, b.qd0, b.qdT])  # (4, n)
             p = np.array([[0.0], [0.0], [1.0], [1.0]])
-        parts = ScaledBasis.build(g, p, s, T)
-        # sum over parts weighted by per-joint coefficients: (3, parts, N) x (parts, n) -> (3, n, N)
-        return ScaledBasis(
-            *(np.einsum("dpk,pi->dik", a, coef) for a in (parts.value, parts.dT, parts.d2T, parts.dT_t))
-        )
+        # the parts weighted by per-joint coefficients: (3, parts, N) x (parts, n) -> (3, n, N)
+        return ScaledBasis(g, p, s, T, coef)
 
     def term_basis(self, s: np.ndarray, T: float) -> ScaledBasis:
         """The m terms (same for every joint): arrays of shape ``(3, m, N)``."""

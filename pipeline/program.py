@@ -26,6 +26,7 @@ import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -105,12 +106,22 @@ class ProgramResult:
     iterations: int
     outer_iterations: int
     solve_seconds: float
-    peak_torque: np.ndarray  # per joint, max over t of |tau_i(t)|
     start_T: float
     start_weights: np.ndarray
     solver_status: str
     message: str = ""
     extra: dict = field(default_factory=dict)
+    dynamics: Dynamics | None = field(default=None, repr=False, compare=False)
+
+    @cached_property
+    def peak_torque(self) -> np.ndarray:
+        """Per joint, the largest |tau_i(t)| over the motion (found between samples too).
+
+        Computed on first use: a solve does not need it."""
+        peaks, _ = _refined_peaks(
+            self.spec, self.dynamics, self.weights, self.T, np.linspace(0.0, 1.0, PEAK_DENSE_SAMPLES)
+        )
+        return peaks
 
     @property
     def converged(self) -> bool:
@@ -335,7 +346,6 @@ class MotionNLP:
             nan = np.full(self._n_constraints(), -1.0)
             return sumt.Evaluation(f=math.inf, g=nan, h=np.zeros(0))
         Z, basis = self._states(c, T)
-        H = None
         if order == 0:
             tau = self.dyn.torque(Z[0], Z[1], Z[2])
             D = None
@@ -344,12 +354,10 @@ class MotionNLP:
         J = self._J(c, basis, D) if order >= 1 else None  # (n, N, nv)
         exact = order >= 2 and not (self.gauss_newton and spec.objective == "effort")
         G = self._G(c, basis) if (exact or (order >= 1 and spec.objective == "energy")) else None
-        if order >= 2 and exact and H is None:
-            tau, D, H = self.dyn.hessian(Z[0], Z[1], Z[2])
 
         def tau_hess(lam: np.ndarray, mu_extra: np.ndarray | None = None) -> np.ndarray:
             """sum_ik lam_ik d2 tau_ik / dx dx (+ mu_extra . d2Z) over core variables."""
-            S = np.einsum("ik,idlemk->dlemk", lam, H)
+            S = self.dyn.curvature(Z[0], Z[1], Z[2], lam)  # (3, n, 3, n, N)
             out = np.einsum("dlka,dlemk,emkb->ab", G, S, G, optimize=True)
             mu = np.einsum("ik,idlk->dlk", lam, D)
             if mu_extra is not None:
@@ -590,6 +598,8 @@ def solve(
     run_spec = spec if spec.free_T else replace(spec, T=T0)
     iterations = outer = 0
 
+    if _compiled_stage(run_spec, dyn):
+        return _solve_compiled(run_spec, dyn, c0, options, t_start)
     if run_spec.objective == "peak":
         nodes = quadrature.chebyshev_lobatto(run_spec.peak_nodes)
         nlp = MotionNLP(run_spec, dyn, nodes, None)
@@ -637,7 +647,6 @@ def solve(
     # (|tau| on a composite rule, the peak between nodes)
     exact_value = run_spec.objective in ("effort", "energy")
     value = float(res.f) if exact_value else objective_value(run_spec, dyn, c, T)
-    peaks, _ = _refined_peaks(run_spec, dyn, c, T, np.linspace(0.0, 1.0, PEAK_DENSE_SAMPLES))
     status = ProgramStatus.CONVERGED if res.converged else ProgramStatus.NOT_CONVERGED
     final_spec = replace(run_spec, T=T)
     return ProgramResult(
@@ -649,12 +658,77 @@ def solve(
         iterations=iterations,
         outer_iterations=outer,
         solve_seconds=time.perf_counter() - t_start,
-        peak_torque=peaks,
         start_T=T0,
         start_weights=c0,
         solver_status=res.status.value,
         message=res.message,
         extra={"nodes": len(nlp.s), "rule": "chebyshev-lobatto" if spec.objective == "peak" else rule.name},
+        dynamics=dyn,
+    )
+
+
+_COMPILED_STATUS = {
+    0: "converged",
+    1: "max_newton_iterations",
+    2: "line_search_failed",
+    3: "not_finite",
+    4: "not_positive_definite",
+    5: "out_of_memory",
+}
+
+
+def _compiled_stage(spec: ProgramSpec, dyn: Dynamics) -> bool:
+    """Whether SUMT's single unconstrained stage can run as compiled Gauss-Newton: objective 1,
+    fixed T, Gauss-Legendre nodes, Gauss-Newton steps, and dynamics with a compiled solver."""
+    kernels = getattr(dyn, "kernels", None)
+    return (
+        spec.objective == "effort"
+        and not spec.free_T
+        and spec.quadrature == "gauss-legendre"
+        and spec.hessian in ("auto", "gauss-newton")
+        and kernels is not None
+        and kernels.has_solver
+    )
+
+
+def _solve_compiled(
+    spec: ProgramSpec, dyn: Dynamics, c0: np.ndarray, options: sumt.Options | None, t_start: float
+) -> ProgramResult:
+    """Objective 1 at fixed T has no constraint: SUMT reduces to one Newton minimisation, run here
+    in compiled code (pipeline.compiled) with SUMT's stopping rule and line search; the
+    automatic nodes are checked by doubling, as in the Python path."""
+    opts = options or sumt.Options()
+    exp = spec.expansion()
+    T = spec.T
+    size = auto_nodes(spec)
+    c = c0
+    iterations = 0
+    for _ in range(6):
+        rule = quadrature.gauss_legendre(size)
+        Zb, Phi = exp.base_basis(rule.s, T).value, exp.term_basis(rule.s, T).value
+        c, f, its, code = dyn.kernels.gauss_newton(Zb, Phi, T * rule.w, c, opts.max_newton, opts.newton_tol)
+        iterations += its
+        if spec.nodes or code != 0:
+            break
+        fine = quadrature.gauss_legendre(2 * size)
+        f2 = dyn.kernels.effort(exp.base_basis(fine.s, T).value, exp.term_basis(fine.s, T).value, T * fine.w, c)
+        if abs(f2 - f) <= AUTO_NODES_RTOL * (1.0 + abs(f2)):
+            break
+        size *= 2
+    return ProgramResult(
+        spec=spec,
+        status=ProgramStatus.CONVERGED if code == 0 else ProgramStatus.NOT_CONVERGED,
+        objective_value=f,
+        T=T,
+        weights=np.asarray(c).reshape(spec.boundary.n, spec.n_terms).copy(),
+        iterations=iterations,
+        outer_iterations=1,
+        solve_seconds=time.perf_counter() - t_start,
+        start_T=T,
+        start_weights=c0,
+        solver_status=_COMPILED_STATUS.get(code, "failed"),
+        extra={"nodes": size, "rule": f"gauss-legendre-{size}", "engine": "compiled gauss-newton"},
+        dynamics=dyn,
     )
 
 

@@ -10,11 +10,13 @@ with respect to the joint state ``z = (q, qd, qdd)``.
 Array conventions: joint first. ``q``, ``qd``, ``qdd`` have shape ``(n, N)`` (N samples);
 torques ``(n, N)``; first derivatives ``D[i, d, l, k] = d tau_i(t_k) / d z_{d,l}(t_k)`` with
 ``d`` the derivative order (0: q, 1: qd, 2: qdd), shape ``(n, 3, n, N)``; second derivatives
-``H[i, d, l, e, m, k]``, shape ``(n, 3, n, 3, n, N)``.
+``H[i, d, l, e, m, k]``, shape ``(n, 3, n, 3, n, N)``, which the solver uses contracted with
+weights ``lam[i, k]`` as ``curvature(q, qd, qdd, lam)``, shape ``(3, n, 3, n, N)``.
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -124,9 +126,7 @@ class Dynamics(Protocol):
 
     def jacobian(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
 
-    def hessian(
-        self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
+    def curvature(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, lam: np.ndarray) -> np.ndarray: ...
 
 
 def _as_samples(n: int, *arrays: np.ndarray) -> list[np.ndarray]:
@@ -173,8 +173,16 @@ def _hessian_from_jacobian(
     return 0.5 * (H + H.transpose(0, 3, 4, 1, 2, 5))
 
 
+_KERNELS: dict[tuple, object] = {}  # compiled kernels per (equations, parameters)
+
+
 class AnalyticDynamics:
-    """The thesis's equations (:mod:`pipeline.equations`), differentiated by complex step."""
+    """The thesis's equations (:mod:`pipeline.equations`) and their exact derivatives.
+
+    Two implementations of the same lines: compiled kernels (:mod:`pipeline.compiled`: CasADi's
+    AD of the equations, built into C), used by the solver; and NumPy with complex-step
+    differentiation (``reference_*``), an independent check the tests compare them with.
+    """
 
     def __init__(self, fn: Callable, params: object, name: str, n: int):
         self.fn = fn
@@ -182,10 +190,36 @@ class AnalyticDynamics:
         self.name = name
         self.n = n
 
+    @property
+    def kernels(self):
+        key = (self.fn.__qualname__, self.params)
+        if key not in _KERNELS:
+            from pipeline.compiled import Kernels
+
+            name = f"{self.fn.__name__}-{hashlib.sha256(repr(self.params).encode()).hexdigest()[:8]}"
+            _KERNELS[key] = Kernels(name, self.n, lambda q, qd, qdd: self.fn(self.params, q, qd, qdd))
+        return _KERNELS[key]
+
     def torque(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
-        return self.fn(self.params, np.asarray(q), np.asarray(qd), np.asarray(qdd))
+        shape = np.shape(q)
+        if np.iscomplexobj(q) or np.iscomplexobj(qd) or np.iscomplexobj(qdd):
+            return self.reference_torque(q, qd, qdd)
+        q, qd, qdd = _as_samples(self.n, q, qd, qdd)
+        return self.kernels.torque(q, qd, qdd).reshape(shape)
 
     def jacobian(self, q, qd, qdd):
+        q, qd, qdd = _as_samples(self.n, q, qd, qdd)
+        return self.kernels.jacobian(q, qd, qdd)
+
+    def curvature(self, q, qd, qdd, lam):
+        """``sum_i lam_i d2 tau_i / dz dz`` per sample, shape ``(3, n, 3, n, N)``."""
+        q, qd, qdd = _as_samples(self.n, q, qd, qdd)
+        return self.kernels.curvature(q, qd, qdd, np.asarray(lam, dtype=float).reshape(self.n, -1))
+
+    def reference_torque(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+        return self.fn(self.params, np.asarray(q), np.asarray(qd), np.asarray(qdd))
+
+    def reference_jacobian(self, q, qd, qdd):
         q, qd, qdd = _as_samples(self.n, q, qd, qdd)
         n, N = q.shape
         z = np.stack([q, qd, qdd]).astype(complex)  # (3, n, N)
@@ -198,9 +232,10 @@ class AnalyticDynamics:
         return tau[:, -1].real, D
 
     def hessian(self, q, qd, qdd):
+        """Full second derivatives (reference: differences of the complex-step Jacobian)."""
         q, qd, qdd = _as_samples(self.n, q, qd, qdd)
-        tau, D = self.jacobian(q, qd, qdd)
-        return tau, D, _hessian_from_jacobian(self.jacobian, q, qd, qdd)
+        tau, D = self.reference_jacobian(q, qd, qdd)
+        return tau, D, _hessian_from_jacobian(self.reference_jacobian, q, qd, qdd)
 
 
 class MujocoDynamics:
@@ -256,6 +291,10 @@ class MujocoDynamics:
         q, qd, qdd = _as_samples(self.n, q, qd, qdd)
         tau, D = self.jacobian(q, qd, qdd)
         return tau, D, _hessian_from_jacobian(self.jacobian, q, qd, qdd)
+
+    def curvature(self, q, qd, qdd, lam):
+        _, _, H = self.hessian(q, qd, qdd)
+        return np.einsum("ik,idlemk->dlemk", np.asarray(lam, dtype=float).reshape(self.n, -1), H)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -63,9 +63,7 @@ def test_analytic_dynamics_refuse_a_model_they_do_not_describe(tmp_path: Path):
 
 def test_models_with_free_or_ball_joints_are_refused(tmp_path: Path):
     path = tmp_path / "free.xml"
-    path.write_text(
-        "<mujoco><worldbody><body><freejoint name='f'/><geom size='.1'/></body></worldbody></mujoco>"
-    )
+    path.write_text("<mujoco><worldbody><body><freejoint name='f'/><geom size='.1'/></body></worldbody></mujoco>")
     with pytest.raises(InputError, match="'f' is a free joint"):
         load_robot(path)
     path.write_text(
@@ -73,3 +71,26 @@ def test_models_with_free_or_ball_joints_are_refused(tmp_path: Path):
     )
     with pytest.raises(InputError, match="'b' is a ball joint"):
         load_robot(path)
+
+
+@pytest.mark.parametrize("name", ["arm2r", "arm3r"])
+def test_compiled_kernels_equal_the_numpy_reference(name, request):
+    # the solver's kernels (CasADi AD of Eqs. 8-12, built to C) against complex-step NumPy
+    from pipeline.compiled import Kernels
+
+    robot = request.getfixturevalue(name)
+    dyn = analytic_dynamics(robot)
+    q, qd, qdd = random_states(robot.n, 40, seed=7)
+    lam = np.random.default_rng(8).normal(size=(robot.n, 40))
+    tau_ref, D_ref = dyn.reference_jacobian(q, qd, qdd)
+    _, _, H = dyn.hessian(q, qd, qdd)
+    S_ref = np.einsum("ik,idlemk->dlemk", lam, H)
+    vm = Kernels("test-vm", robot.n, lambda a, b, c: dyn.fn(dyn.params, a, b, c), compile_c=False)
+    assert dyn.kernels.backend == "c"  # a C compiler is part of the test machine
+    for k in (dyn.kernels, vm):
+        tau, D = k.jacobian(q, qd, qdd)
+        assert np.max(np.abs(k.torque(q, qd, qdd) - tau_ref)) < 1e-9
+        assert np.max(np.abs(tau - tau_ref)) < 1e-9
+        assert np.max(np.abs(D - D_ref)) < 1e-8
+        S = k.curvature(q, qd, qdd, lam)
+        assert np.max(np.abs(S - S_ref)) < 1e-6 * np.max(np.abs(S_ref))  # the reference differences

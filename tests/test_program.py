@@ -35,9 +35,7 @@ def _nlp(exp, **changes):
 @pytest.mark.parametrize("terms", ["trig", "poly", "legendre", "bspline"])
 def test_nlp_gradient_and_hessian_are_exact(a_prime, objective, free_T, terms):
     base = "cubic" if terms == "poly" else "half-cosine"
-    nlp = _nlp(
-        a_prime, objective=objective, free_T=free_T, n_terms=2, terms=terms, base=base, hessian="exact"
-    )
+    nlp = _nlp(a_prime, objective=objective, free_T=free_T, n_terms=2, terms=terms, base=base, hessian="exact")
     rng = np.random.default_rng(0)
     scale = {"poly": 20.0, "legendre": 1.0}.get(terms, 0.1)
     c = rng.normal(size=(2, 2)) * scale
@@ -193,6 +191,19 @@ def test_gauss_newton_is_the_sum_of_squares_part(a_prime):
     Z, basis = nlp._states(c, T)
     _, D = a_prime.dynamics.jacobian(Z[0], Z[1], Z[2])
     J = nlp._J(c, basis, D)
-    assert ev.hess(1.0, np.zeros(0), np.zeros(0)) == pytest.approx(
-        2 * T * np.einsum("k,ika,ikb->ab", nlp.w, J, J)
-    )
+    assert ev.hess(1.0, np.zeros(0), np.zeros(0)) == pytest.approx(2 * T * np.einsum("k,ika,ikb->ab", nlp.w, J, J))
+
+
+@pytest.mark.parametrize("task", ["task_a", "task_a_prime", "task_cd"])
+@pytest.mark.parametrize(("terms", "m"), [("trig", 3), ("legendre", 8), ("bspline", 6)])
+def test_compiled_stage_equals_the_sumt_path(task, terms, m):
+    # objective 1 at fixed T runs as compiled Gauss-Newton; the Python SUMT path with exact
+    # Newton steps is an independent solver of the same problem
+    exp = prepare(TASKS / f"{task}.toml")
+    spec = replace(exp.spec, terms=terms, n_terms=m)
+    fast = program.solve(spec, exp.dynamics)
+    slow = program.solve(replace(spec, hessian="exact"), exp.dynamics)
+    assert fast.extra.get("engine") == "compiled gauss-newton" and "engine" not in slow.extra
+    assert fast.converged and slow.converged
+    assert fast.objective_value == pytest.approx(slow.objective_value, rel=1e-10)
+    assert fast.weights == pytest.approx(slow.weights, abs=1e-6 * (1 + np.max(np.abs(slow.weights))))
