@@ -11,6 +11,7 @@ import json
 import math
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
 
@@ -57,6 +58,12 @@ def _add_program_flags(p: argparse.ArgumentParser) -> None:
         help="starting times for --free-T (multi-start)",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.add_argument(
+        "--multistart",
+        action="store_true",
+        help="with --free-T: systematic multi-start (each starting time, or a spread from T/4 to 4T, "
+        "with zero and random weights), distinct local minima listed",
+    )
 
 
 def _experiment(args: argparse.Namespace):
@@ -82,10 +89,15 @@ def _experiment(args: argparse.Namespace):
     return prepare(task)
 
 
-def _solve_experiment(exp):
+def _solve_experiment(exp, multistart: bool = False):
     from pipeline import program
 
     p = exp.task.program
+    if exp.spec.free_T and multistart:
+        minima = program.find_local_minima(exp.spec, exp.dynamics, p.T_starts or None)
+        if not minima:
+            raise InputError(f"{exp.task.path}: no start of the multi-start converged")
+        return minima[0].result, minima
     if exp.spec.free_T:
         starts = p.T_starts or (p.T,)
         results = program.solve_multistart(exp.spec, exp.dynamics, starts)
@@ -101,7 +113,12 @@ def cmd_solve(args: argparse.Namespace) -> int:
     from pipeline.program import OBJECTIVES
 
     exp = _experiment(args)
-    result, starts = _solve_experiment(exp)
+    if args.multistart and not exp.spec.free_T:
+        raise InputError("--multistart: needs --free-T (or free_T = true in the task file)")
+    result, starts = _solve_experiment(exp, args.multistart)
+    minima = starts if args.multistart else []
+    if minima:
+        starts = []
     out = {
         "task": exp.task.name,
         "model": str(exp.task.model),
@@ -121,6 +138,16 @@ def cmd_solve(args: argparse.Namespace) -> int:
             }
             for r in starts
         ]
+    if minima:
+        out["local_minima"] = [
+            {
+                "T": lm.T,
+                "objective_value": lm.objective_value,
+                "weights": lm.result.weights.tolist(),
+                "starts": [{"start_T": t, "weights": kind} for t, kind in lm.starts],
+            }
+            for lm in minima
+        ]
     if args.json:
         print(json.dumps(out))
     else:
@@ -129,6 +156,11 @@ def cmd_solve(args: argparse.Namespace) -> int:
         print(f"model     {exp.task.model.name}, dynamics: {exp.dynamics.name}")
         print(f"program   {s.base} base + {s.n_terms} {s.terms} term(s) per joint")
         print(f"objective {s.objective}: {OBJECTIVES[s.objective]}")
+        if minima:
+            print("local minima (systematic multi-start: each starting time with zero and random weights):")
+            print("        T [s]     objective   starts")
+            for lm in minima:
+                print(f"  {lm.T:11.5f} {lm.objective_value:13.5f}   {len(lm.starts)}")
         if starts:
             print("multi-start over T (weights start at 0):")
             print("   start T      T [s]     objective  converged")
@@ -144,9 +176,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
             print("weights   (rad; m for slide joints), one row per joint")
             for name, row in zip(exp.robot.joint_names, result.weights, strict=True):
                 print(f"  {name:>10} {_fmt_row(row)}")
-        peaks = ", ".join(
-            f"{n} {v:.3f}" for n, v in zip(exp.robot.joint_names, result.peak_torque, strict=True)
-        )
+        peaks = ", ".join(f"{n} {v:.3f}" for n, v in zip(exp.robot.joint_names, result.peak_torque, strict=True))
         print(f"peak |torque| (N m; N for slides): {peaks}")
     return EXIT_OK if result.converged else EXIT_NOT_CONVERGED
 
@@ -213,6 +243,18 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         }
         converged = result.converged
     sim = simulate.simulate_experiment(exp, weights, T, controller, dt, kp, kd)
+    written = []
+    if args.out:
+        from pipeline import program
+        from pipeline.report_outputs import SAMPLES, write_experiment_files
+        from pipeline.trajectory import from_states
+
+        t = np.linspace(0.0, T, SAMPLES)
+        plan = from_states("optimal", exp.robot, exp.dynamics, t, program.states(exp.spec, weights, T, t))
+        metadata = {"task": str(exp.task.path), "plan": plan_info, "simulation": sim.to_dict()}
+        written = write_experiment_files(
+            Path(args.out), exp.task.path.stem, exp.robot, [plan, sim.to_trajectory(exp.robot)], metadata
+        )
     out = {
         "task": exp.task.name,
         "joints": list(exp.robot.joint_names),
@@ -221,6 +263,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         "kd": kd,
         "analytic": sim.analytic_name,
         "plan": plan_info,
+        "files": [str(p) for p in written],
     }
     if args.json:
         print(json.dumps(out))
@@ -258,6 +301,17 @@ def cmd_standard(args: argparse.Namespace) -> int:
     sweep_Ts = args.sweep if args.sweep is not None else None
     if sweep_Ts is None and settings.T_sweep and args.T is None:
         sweep_Ts = list(settings.T_sweep)
+    written = []
+    if args.out:
+        from pipeline.report_outputs import SAMPLES, write_experiment_files
+
+        T_out = args.T if args.T is not None else None
+        traj = standard.to_trajectory(exp, T_out, args.law, samples=SAMPLES, kinematics=args.kinematics)
+        metadata = {
+            "task": str(exp.task.path),
+            "standard": standard.evaluate_standard(exp, T_out, args.law, kinematics=args.kinematics).to_dict(),
+        }
+        written = write_experiment_files(Path(args.out), f"{exp.task.path.stem}_standard", exp.robot, [traj], metadata)
     if sweep_Ts:
         out = standard.sweep(exp, sweep_Ts, args.law, kinematics=args.kinematics)
         best = next(r for r in out["sweep"] if r["T"] == out["best_T"])
@@ -267,6 +321,7 @@ def cmd_standard(args: argparse.Namespace) -> int:
             "task": exp.task.name,
             **standard.evaluate_standard(exp, args.T, args.law, kinematics=args.kinematics).to_dict(),
         }
+    out["files"] = [str(p) for p in written]
     if args.json:
         print(json.dumps(out))
         return EXIT_OK
@@ -279,6 +334,50 @@ def cmd_standard(args: argparse.Namespace) -> int:
         print(f"  {r['T']:10.4f} {r['objective_value']:13.3f} {r['abs_objective']:13.4f}   {peaks}")
     if "best_T" in out:
         print(f"least objective 1 at T = {out['best_T']:.4f} s")
+    return EXIT_OK
+
+
+def cmd_collocate(args: argparse.Namespace) -> int:
+    from pipeline import collocation
+
+    exp = _experiment(args)
+    if args.nodes_col < 2:
+        raise InputError(f"--mesh: must be >= 2, got {args.nodes_col}")
+    if args.refine:
+        results = collocation.refine(exp.spec, exp.robot, tuple(sorted({args.nodes_col, *collocation.REFINE_NODES})))
+        conv = collocation.mesh_convergence(results)
+        result = results[-1] if args.nodes_col not in conv.nodes else results[list(conv.nodes).index(args.nodes_col)]
+    else:
+        result, conv = collocation.collocate(exp.spec, exp.robot, args.nodes_col), None
+    out = {"task": exp.task.name, **result.to_dict()}
+    if conv is not None:
+        out["mesh_refinement"] = conv.to_dict()
+    if args.json:
+        print(json.dumps(out))
+    else:
+        print(f"task        {exp.task.name}  ({exp.task.path})")
+        print(
+            f"collocation Hermite-Simpson, {result.nodes} mesh points, objective {result.objective}, "
+            f"T = {result.T:.5f} s ({'optimised' if result.free_T else 'fixed'})"
+        )
+        print(f"value       {result.objective_value:.8f}")
+        print(
+            f"IPOPT       {result.status}: {result.iterations} iterations, solve {result.solve_seconds:.3f} s "
+            f"(build {result.build_seconds:.3f} s)"
+        )
+        if conv is not None:
+            print("mesh        " + ", ".join(f"N={n}: {v:.8f}" for n, v in zip(conv.nodes, conv.values, strict=True)))
+            print(
+                f"converged   {conv.converged} (observed order {conv.observed_order}, extrapolated {conv.extrapolated})"
+            )
+    return EXIT_OK if result.converged else EXIT_NOT_CONVERGED
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from pipeline import bench
+
+    result = bench.run(log=lambda msg: print(msg, file=sys.stderr, flush=True))
+    print(json.dumps(result) if args.json else bench.format_table(result))
     return EXIT_OK
 
 
@@ -317,6 +416,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--kp", type=_finite_float, help="computed-torque position gain, 1/s^2 (default 1e4)")
     p.add_argument("--kd", type=_finite_float, help="computed-torque velocity gain, 1/s (default 200)")
     p.add_argument("--result", metavar="FILE", help="a saved `solve --json` output instead of a fresh solve")
+    p.add_argument("--out", metavar="DIR", help="write the experiment's .mcap, .rrd and figures into DIR")
     p.set_defaults(func=cmd_simulate)
     p = sub.add_parser(
         "standard",
@@ -329,12 +429,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--law",
         choices=("modified-trapezoid", "quintic-joint"),
-        help="modified-trapezoid (Soni) along the line (default), or quintic-joint: a joint-space "
-        "quintic, for any arm",
+        help="modified-trapezoid (Soni) along the line (default), or quintic-joint: a joint-space quintic, for any arm",
     )
-    p.add_argument(
-        "--sweep", type=_finite_float, nargs="+", metavar="T", help="evaluate at each traveling time"
-    )
+    p.add_argument("--sweep", type=_finite_float, nargs="+", metavar="T", help="evaluate at each traveling time")
     p.add_argument(
         "--kinematics",
         choices=("mujoco", "thesis"),
@@ -343,7 +440,23 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--dynamics", help="analytic (Eqs. 8-12) or mujoco (mj_inverse)")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.add_argument("--out", metavar="DIR", help="write the standard motion's .mcap, .rrd and figures into DIR")
     p.set_defaults(func=cmd_standard)
+    p = sub.add_parser(
+        "collocate",
+        help="the reference optimum by direct collocation (CasADi + IPOPT)",
+        description="Solve a task's problem (its objective, boundary conditions, T fixed or free) by "
+        "Hermite-Simpson direct collocation: the true optimum the Ritz solves are measured against.",
+    )
+    _add_program_flags(p)
+    p.add_argument("--mesh", dest="nodes_col", type=int, default=100, metavar="N", help="mesh points (default 100)")
+    p.add_argument(
+        "--refine", action="store_true", help="also solve on 50, 100, 200, 400 points and report the mesh convergence"
+    )
+    p.set_defaults(func=cmd_collocate)
+    p = sub.add_parser("bench", help="time the Ritz solve against collocation on the thesis's tasks")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.set_defaults(func=cmd_bench)
     p = sub.add_parser("reproduce", help="run the thesis's experiments and write the report")
     p.add_argument("--out", default="outputs", help="output folder (default: outputs)")
     p.add_argument("--quick", action="store_true", help=argparse.SUPPRESS)

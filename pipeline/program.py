@@ -71,7 +71,7 @@ class ProgramSpec:
     nodes: int = 0  # Gauss-Legendre nodes (objectives effort, abs, energy); 0: automatic
     romberg_rtol: float = 1e-3  # the appendix's EPSINT
     peak_nodes: int = 101  # Chebyshev-Lobatto nodes for the peak objective's constraints
-    hessian: str = "auto"  # Newton steps: "exact", "gauss-newton" (objective 1 only), "auto"
+    hessian: str = "auto"  # Newton steps: "exact", "gauss-newton" (objective 1 only), "auto" (see MotionNLP)
 
     def __post_init__(self) -> None:
         if self.hessian not in HESSIANS:
@@ -252,7 +252,9 @@ class MotionNLP:
         self.spec = spec
         # objective 1 is a sum of squares: Gauss-Newton steps need no second derivatives of the
         # torques and converge in a few more, much cheaper, iterations (spec.hessian = "auto")
-        self.gauss_newton = spec.hessian in ("auto", "gauss-newton")
+        # Gauss-Newton for objective 1 when nothing else shapes the problem (fixed T); with free T
+        # the barrier stages change the problem each time, where exact Newton steps are far faster
+        self.gauss_newton = spec.hessian == "gauss-newton" or (spec.hessian == "auto" and not spec.free_T)
         self.dyn = dyn
         self.exp = spec.expansion()
         self.s = np.asarray(nodes, dtype=float)
@@ -739,6 +741,70 @@ def solve_multistart(
     if not spec.free_T:
         raise ValueError("multi-start over T needs a spec with free_T")
     return [solve(spec, dyn, None, T0, options) for T0 in T_starts]
+
+
+@dataclass
+class LocalMinimum:
+    """A distinct optimum found by :func:`find_local_minima`, with every start that reached it."""
+
+    result: ProgramResult  # the best of the runs that reached it
+    starts: list[tuple[float, str]]  # (starting T, "zeros" or "random k")
+
+    @property
+    def T(self) -> float:
+        return self.result.T
+
+    @property
+    def objective_value(self) -> float:
+        return self.result.objective_value
+
+
+def default_T_starts(spec: ProgramSpec, count: int = 8) -> np.ndarray:
+    """A spread of starting times: geometric from T/4 to 4T, inside the allowed range."""
+    lo = max(spec.T / 4.0, spec.T_min * 1.01 if spec.T_min > 0 else 0.0)
+    hi = 4.0 * spec.T if spec.T_max is None else min(4.0 * spec.T, spec.T_max * 0.99)
+    return np.geomspace(lo, hi, count)
+
+
+def find_local_minima(
+    spec: ProgramSpec,
+    dyn: Dynamics,
+    T_starts: Sequence[float] | None = None,
+    random_starts: int = 2,
+    seed: int = 0,
+    options: sumt.Options | None = None,
+) -> list[LocalMinimum]:
+    """Systematic multi-start for free T: every starting time with zero weights and with
+    ``random_starts`` random weight vectors, the converged optima merged when T and the
+    objective agree to 1e-4 and 1e-6 (relative). Sorted by objective."""
+    if not spec.free_T:
+        raise ValueError("find_local_minima needs a spec with free_T")
+    Ts = default_T_starts(spec) if T_starts is None else np.asarray(T_starts, dtype=float)
+    rng = np.random.default_rng(seed)
+    n, m = spec.boundary.n, spec.n_terms
+    # random weights of a size that moves each joint by up to ~0.3 rad (or 0.3 m) per term
+    probe = np.max(np.abs(spec.expansion().term_basis(np.linspace(0.0, 1.0, 41), spec.T).value[0]), axis=1)
+    amplitude = 0.3 / np.maximum(probe, 1e-12) if m else np.zeros(0)
+    minima: list[LocalMinimum] = []
+    for T0 in Ts:
+        starts = [("zeros", np.zeros((n, m)))] + [
+            (f"random {k + 1}", rng.uniform(-1, 1, (n, m)) * amplitude / max(m, 1)) for k in range(random_starts)
+        ]
+        for kind, c0 in starts:
+            r = solve(spec, dyn, c0, float(T0), options)
+            if not r.converged:
+                continue
+            for lm in minima:
+                if abs(lm.T - r.T) <= 1e-4 * lm.T and abs(lm.objective_value - r.objective_value) <= 1e-6 * abs(
+                    lm.objective_value
+                ):
+                    lm.starts.append((float(T0), kind))
+                    if r.objective_value < lm.result.objective_value:
+                        lm.result = r
+                    break
+            else:
+                minima.append(LocalMinimum(result=r, starts=[(float(T0), kind)]))
+    return sorted(minima, key=lambda lm: lm.objective_value)
 
 
 def best(results: Sequence[ProgramResult]) -> ProgramResult:

@@ -269,6 +269,36 @@ def thesis_figures(ctx: Context) -> Section:
     )
 
 
+def write_experiment_files(
+    out_dir: Path, stem: str, robot, trajectories: list[Trajectory], metadata: dict
+) -> list[Path]:
+    """One experiment's ``<stem>.mcap``, ``<stem>.rrd`` and figures (joint displacements and
+    torques of every trajectory, end-effector paths) in ``out_dir``; the paths written."""
+    from pipeline import log_mcap, log_rerun
+
+    out_dir = Path(out_dir)
+    files = [
+        log_mcap.write_mcap(out_dir / f"{stem}.mcap", robot, trajectories, metadata),
+        log_rerun.write_rrd(out_dir / f"{stem}.rrd", robot, trajectories, metadata),
+    ]
+    curves = [(t.name, t) for t in trajectories]
+    for j, name in enumerate(robot.joint_names):
+        slide = robot.joint_kinds[j] == "slide"
+        for quantity in ("q", "tau"):
+            files.append(
+                figures.joint_plot(
+                    out_dir / f"{stem}_{name}_{quantity}.png", f"{stem}: {name}", curves, j, quantity, slide
+                )
+            )
+    spread = np.ptp(np.concatenate([t.ee for t in trajectories], axis=1), axis=1)
+    for plane in figures.PLANES:
+        if plane == "xz" or (plane == "xy" and spread[1] > 1e-6):
+            files.append(
+                figures.path_plot(out_dir / f"{stem}_paths_{plane}.png", f"{stem}: end-effector paths", curves, plane)
+            )
+    return files
+
+
 # ---------------------------------------------------------------------------------------------
 # manifest
 # ---------------------------------------------------------------------------------------------

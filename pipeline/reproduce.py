@@ -828,7 +828,7 @@ QUICK_STEPS = ("Table VI", "Table VII", "Logs")
 
 def build_sections(ctx: Context) -> list[Section]:
     # the later sections build on this module's Context, so they are imported here
-    from pipeline import report_outputs, report_standard, report_validation
+    from pipeline import report_beyond, report_outputs, report_standard, report_validation
 
     th = ctx.thesis
     steps: list[tuple[str, Callable[[], Section]]] = [
@@ -844,6 +844,9 @@ def build_sections(ctx: Context) -> list[Section]:
         ("Optimal against standard", lambda: report_standard.comparisons(ctx)),
         ("Evidence", lambda: _why_not(ctx)),
         ("Reconciliation", lambda: reconciliation(ctx)),
+        ("Beyond: convergence", lambda: report_beyond.convergence(ctx)),
+        ("Beyond: local minima", lambda: report_beyond.local_minima(ctx)),
+        ("Beyond: benchmark", lambda: report_beyond.benchmark(ctx)),
         ("Validation in MuJoCo", lambda: report_validation.validation(ctx)),
         ("Logs", lambda: report_outputs.logs(ctx)),
         ("Figures", lambda: report_outputs.thesis_figures(ctx)),

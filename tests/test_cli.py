@@ -183,3 +183,17 @@ def test_bad_simulate_and_standard_input(capsys, args, words):
     assert cap.out == "" and len(lines) == 1
     for w in words:
         assert w in lines[0]
+
+
+def test_simulate_and_standard_write_an_experiments_files(tmp_path, capsys):
+    out = tmp_path / "sim"
+    args = ["simulate", str(TASKS / "task_a_prime.toml"), "--n-terms", "1", "--out", str(out), "--json"]
+    assert main(args) == 0
+    files = json.loads(capsys.readouterr().out)["files"]
+    names = sorted(Path(f).name for f in files)
+    assert "task_a_prime.mcap" in names and "task_a_prime.rrd" in names
+    assert sum(n.endswith(".png") for n in names) == 5  # 2 joints x (q, tau) + the path
+    assert sorted(p.name for p in out.iterdir()) == names  # nothing else, no temporary file
+    assert main(["standard", str(TASKS / "task_a.toml"), "--out", str(tmp_path / "std"), "--json"]) == 0
+    std = json.loads(capsys.readouterr().out)
+    assert any(f.endswith("task_a_standard.rrd") for f in std["files"])
