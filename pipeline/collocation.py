@@ -316,7 +316,38 @@ def _start_motion(spec: ProgramSpec, s: np.ndarray, T: float) -> np.ndarray:
     return np.stack([q, qd * T, qdd * T**2])
 
 
-def _interpolated_start(initial: CollocationResult, s: np.ndarray) -> np.ndarray:
+@dataclass(frozen=True)
+class Guess:
+    """A motion to start collocation from, e.g. a Ritz solution: samples ``t`` over ``[0, T]``
+    and joint states ``(n, len(t))`` (the fields :func:`_interpolated_start` reads)."""
+
+    T: float
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+
+    @property
+    def t_mid(self) -> np.ndarray:
+        return np.zeros(0)
+
+    @property
+    def q_mid(self) -> np.ndarray:
+        return np.zeros((self.q.shape[0], 0))
+
+    qd_mid = qdd_mid = q_mid
+
+
+def guess_from_program(result, samples: int = 201) -> Guess:
+    """A :class:`Guess` from a :class:`pipeline.program.ProgramResult`."""
+    from pipeline.program import states
+
+    t = np.linspace(0.0, result.T, samples)
+    z = states(result.spec, result.weights, result.T, t)
+    return Guess(T=result.T, t=t, q=z[0], qd=z[1], qdd=z[2])
+
+
+def _interpolated_start(initial: CollocationResult | Guess, s: np.ndarray) -> np.ndarray:
     """A previous solution (any mesh, any T) at normalised times ``s``, as ``(q, v, a)``.
 
     Its shape in normalised time is what carries over (linear interpolation between its
@@ -340,7 +371,7 @@ def collocate(
     spec: ProgramSpec,
     robot: Robot,
     nodes: int = DEFAULT_NODES,
-    initial: CollocationResult | None = None,
+    initial: CollocationResult | Guess | None = None,
 ) -> CollocationResult:
     """Solve ``spec`` (its objective, boundary conditions and T, fixed or free) by collocation.
 

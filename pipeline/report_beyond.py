@@ -150,7 +150,9 @@ def local_minima(ctx: Context) -> Section:
             rows = []
             for lm in minima:
                 # collocation (free T) started at this minimum: the true local optimum nearby
-                col = collocation.collocate(replace(spec, T=lm.T), exp.robot, 100)
+                col = collocation.collocate(
+                    replace(spec, T=lm.T), exp.robot, 100, initial=collocation.guess_from_program(lm.result)
+                )
                 rows.append(
                     [
                         f"{lm.T:.4f}",
