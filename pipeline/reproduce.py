@@ -166,9 +166,7 @@ class Context:
         """Our objective for the thesis's printed weights and T (the published model's verdict)."""
         exp = self.experiments[task]
         w = np.array(weights, dtype=float).reshape(exp.robot.n, -1)
-        spec = replace(
-            exp.spec, n_terms=w.shape[1], T=T, free_T=False, objective=objective, terms=terms, base=base
-        )
+        spec = replace(exp.spec, n_terms=w.shape[1], T=T, free_T=False, objective=objective, terms=terms, base=base)
         return program.objective_value(spec, exp.dynamics, w, T)
 
 
@@ -190,9 +188,7 @@ def fmt_weights(w: Sequence[Sequence[float]] | np.ndarray, digits: int = 4) -> s
     w = [list(r) for r in w]
     if not w or not w[0]:
         return "-"
-    return "; ".join(
-        ", ".join(f"{v:.{digits}g}" if abs(v) < 1e-3 else f"{v:.{digits}f}" for v in row) for row in w
-    )
+    return "; ".join(", ".join(f"{v:.{digits}g}" if abs(v) < 1e-3 else f"{v:.{digits}f}" for v in row) for row in w)
 
 
 def md_table(header: Sequence[str], rows: Sequence[Sequence[object]]) -> str:
@@ -212,15 +208,13 @@ def num(x: float, digits: int = 1) -> str:
     return f"{x:,.{digits}f}"
 
 
-def _row_status(ours, theirs):
+def _row_status(ours: float, theirs: float) -> str:
     return f"{pct(rel_diff(ours, theirs))} | {status(ours, theirs)}"
 
 
 def _reference(ctx: Context, task: str, T: float, objective: str = "effort") -> program.ProgramResult:
     """The best-known trajectory at T: the complete polynomial family with many terms."""
-    return ctx.solve(
-        task, T=T, free_T=False, terms="poly", base="cubic", n_terms=REFERENCE_TERMS, objective=objective
-    )
+    return ctx.solve(task, T=T, free_T=False, terms="poly", base="cubic", n_terms=REFERENCE_TERMS, objective=objective)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -228,8 +222,48 @@ def _reference(ctx: Context, task: str, T: float, objective: str = "effort") -> 
 # ---------------------------------------------------------------------------------------------
 
 
-def _term_table(ctx: Context, key: str, table: dict, warm_rows: bool = False) -> Section:
-    """Tables I, VII, IX: increasing numbers of terms at a fixed T."""
+COMPARE_HEADER = [
+    "thesis weights",
+    "thesis weights in our model",
+    "our weights",
+    "thesis",
+    "ours",
+    "difference",
+    "status",
+]
+
+
+def _compare(lead: list, thesis_row: dict, r: program.ProgramResult, at: float, **keys) -> tuple[list, dict]:
+    """One table row (the leading columns, then the comparison) and its data record."""
+    row = [
+        *lead,
+        fmt_weights(thesis_row["weights"]),
+        num(at, 2),
+        fmt_weights(r.weights),
+        num(thesis_row["value"], 2),
+        num(r.objective_value, 2),
+        _row_status(r.objective_value, thesis_row["value"]),
+    ]
+    datum = {
+        **keys,
+        "thesis": thesis_row["value"],
+        "ours": r.objective_value,
+        "at_thesis_weights": at,
+        "weights": r.weights.tolist(),
+        "T": r.T,
+        "converged": r.converged,
+        "status": status(r.objective_value, thesis_row["value"]),
+    }
+    return row, datum
+
+
+def _section(key: str, table: dict, header: list[str], rows: list, data: list, note: str = "", **extra) -> Section:
+    md = md_table([*header, *COMPARE_HEADER], rows) + "\n\n" + (note + " " if note else "") + AT_WEIGHTS_NOTE
+    return Section(key, f"Table {key.split('_')[1]}: {table['title']}", md, {"rows": data, **extra})
+
+
+def _term_table(ctx: Context, key: str, table: dict) -> Section:
+    """Tables I, VII, IX: increasing numbers of terms at a fixed T, started as the thesis prints."""
     task, T = table["task"], table["T"]
     rows, data = [], []
     prev: dict[str, program.ProgramResult] = {}
@@ -237,58 +271,19 @@ def _term_table(ctx: Context, key: str, table: dict, warm_rows: bool = False) ->
         objective = row.get("objective", table.get("objective", "effort"))
         m = row["n_terms"]
         c0 = None
-        warm = row.get("warm", warm_rows)
-        if warm and objective in prev:
+        if row.get("warm", False) and objective in prev:  # the previous row's weights, new term 0
             p = prev[objective]
             c0 = np.zeros((len(p.weights), m))
             c0[:, : p.weights.shape[1]] = p.weights
-        r = ctx.solve(
-            task, T=T, free_T=False, n_terms=m, objective=objective, terms="trig", base="half-cosine", c0=c0
-        )
+        r = ctx.solve(task, T=T, free_T=False, n_terms=m, objective=objective, terms="trig", base="half-cosine", c0=c0)
         prev[objective] = r
         at = ctx.at_weights(task, row["weights"], T, objective)
-        rows.append(
-            [
-                objective,
-                m,
-                "previous" if c0 is not None else "zeros",
-                fmt_weights(row["weights"]),
-                num(at, 2),
-                fmt_weights(r.weights),
-                num(row["value"]),
-                num(r.objective_value, 2),
-                _row_status(r.objective_value, row["value"]),
-            ]
+        cells, datum = _compare(
+            [objective, m, "previous" if c0 is not None else "zeros"], row, r, at, objective=objective, n_terms=m
         )
-        data.append(
-            {
-                "objective": objective,
-                "n_terms": m,
-                "thesis": row["value"],
-                "ours": r.objective_value,
-                "at_thesis_weights": at,
-                "weights": r.weights.tolist(),
-                "converged": r.converged,
-                "status": status(r.objective_value, row["value"]),
-            }
-        )
-    md = md_table(
-        [
-            "objective",
-            "terms",
-            "start",
-            "thesis weights",
-            "thesis weights in our model",
-            "our weights",
-            "thesis",
-            "ours",
-            "difference",
-            "status",
-        ],
-        rows,
-    )
-    md += "\n\n" + AT_WEIGHTS_NOTE
-    return Section(key, f"Table {key.split('_')[1]}: {table['title']}", md, {"rows": data})
+        rows.append(cells)
+        data.append(datum)
+    return _section(key, table, ["objective", "terms", "start"], rows, data)
 
 
 def table_ii(ctx: Context, table: dict) -> Section:
@@ -298,51 +293,16 @@ def table_ii(ctx: Context, table: dict) -> Section:
         base = "cubic" if row["terms"] == "poly" else "half-cosine"
         r = ctx.solve(task, T=T, free_T=False, n_terms=row["n_terms"], terms=row["terms"], base=base)
         at = ctx.at_weights(task, row["weights"], T, terms=row["terms"], base=base)
-        rows.append(
-            [
-                row["terms"],
-                base,
-                row["n_terms"],
-                fmt_weights(row["weights"]),
-                num(at, 2),
-                fmt_weights(r.weights),
-                num(row["value"]),
-                num(r.objective_value, 2),
-                _row_status(r.objective_value, row["value"]),
-            ]
+        cells, datum = _compare(
+            [row["terms"], base, row["n_terms"]], row, r, at, terms=row["terms"], base=base, n_terms=row["n_terms"]
         )
-        data.append(
-            {
-                "terms": row["terms"],
-                "base": base,
-                "n_terms": row["n_terms"],
-                "thesis": row["value"],
-                "ours": r.objective_value,
-                "at_thesis_weights": at,
-                "status": status(r.objective_value, row["value"]),
-            }
-        )
-    md = md_table(
-        [
-            "terms",
-            "base",
-            "n",
-            "thesis weights",
-            "thesis weights in our model",
-            "our weights",
-            "thesis",
-            "ours",
-            "difference",
-            "status",
-        ],
-        rows,
+        rows.append(cells)
+        data.append(datum)
+    note = (
+        "The polynomial rows use Eq. 22 (cubic base of Eq. 18 with the Eq. 20 terms), the trigonometric rows "
+        "the appendix's half-cosine base; polynomial weights are in rad/s^(3+j)."
     )
-    md += (
-        "\n\nThe polynomial rows use Eq. 22 (cubic base of Eq. 18 with the Eq. 20 terms); the "
-        "trigonometric rows the appendix's half-cosine base. Weights of the polynomial family are "
-        "in rad/s^(3+j)."
-    )
-    return Section("table_II", f"Table II: {table['title']}", md, {"rows": data})
+    return _section("table_II", table, ["terms", "base", "n"], rows, data, note)
 
 
 def _time_table(ctx: Context, key: str, table: dict) -> Section:
@@ -351,63 +311,21 @@ def _time_table(ctx: Context, key: str, table: dict) -> Section:
     rows, data = [], []
     for row in table["rows"]:
         r = ctx.solve(
-            task,
-            free_T=True,
-            n_terms=1,
-            objective="effort",
-            terms="trig",
-            base="half-cosine",
-            T0=row["start_T"],
+            task, free_T=True, n_terms=1, objective="effort", terms="trig", base="half-cosine", T0=row["start_T"]
         )
         at = ctx.at_weights(task, row["weights"], row["T"])
-        rows.append(
-            [
-                row["start_T"],
-                fmt_weights(row["weights"]),
-                f"{row['T']:.4f}",
-                num(at, 2),
-                fmt_weights(r.weights),
-                f"{r.T:.4f}",
-                num(row["value"]),
-                num(r.objective_value, 2),
-                _row_status(r.objective_value, row["value"]),
-            ]
+        cells, datum = _compare(
+            [row["start_T"], f"{row['T']:.4f}", f"{r.T:.4f}"], row, r, at, start_T=row["start_T"], thesis_T=row["T"]
         )
-        data.append(
-            {
-                "start_T": row["start_T"],
-                "thesis_T": row["T"],
-                "T": r.T,
-                "thesis": row["value"],
-                "ours": r.objective_value,
-                "at_thesis_weights": at,
-                "weights": r.weights.tolist(),
-                "converged": r.converged,
-                "status": status(r.objective_value, row["value"]),
-            }
-        )
-    md = md_table(
-        [
-            "start T [s]",
-            "thesis weights",
-            "thesis T",
-            "thesis weights and T in our model",
-            "our weights",
-            "our T",
-            "thesis",
-            "ours",
-            "difference",
-            "status",
-        ],
-        rows,
-    )
+        rows.append(cells)
+        data.append(datum)
     best = min(data, key=lambda d: d["ours"])
-    md += f"\n\nOur least value: {num(best['ours'], 2)} at T = {best['T']:.4f} s. " + AT_WEIGHTS_NOTE
-    return Section(
-        key,
-        f"Table {key.split('_')[1]}: {table['title']}",
-        md,
-        {"rows": data, "best_T": best["T"], "best_value": best["ours"]},
+    note = (
+        f"Our least value: {num(best['ours'], 2)} at T = {best['T']:.4f} s. The thesis's weights are "
+        "evaluated at its T."
+    )
+    return _section(
+        key, table, ["start T [s]", "thesis T", "our T"], rows, data, note, best_T=best["T"], best_value=best["ours"]
     )
 
 
@@ -425,47 +343,18 @@ def table_iv(ctx: Context, table: dict) -> Section:
             T0=table["start_T"],
         )
         at = ctx.at_weights(task, row["weights"], row["T"], row["objective"])
-        rows.append(
-            [
-                f"{program.OBJECTIVE_NUMBER[row['objective']]} ({row['objective']})",
-                fmt_weights(row["weights"]),
-                f"{row['T']:.3f}",
-                num(at, 2),
-                fmt_weights(r.weights),
-                f"{r.T:.4f}",
-                num(row["value"], 2),
-                num(r.objective_value, 2),
-                _row_status(r.objective_value, row["value"]),
-            ]
-        )
-        data.append(
-            {
-                "objective": row["objective"],
-                "thesis_T": row["T"],
-                "T": r.T,
-                "thesis": row["value"],
-                "ours": r.objective_value,
-                "at_thesis_weights": at,
-                "status": status(r.objective_value, row["value"]),
-            }
-        )
-    md = md_table(
-        [
-            "objective",
-            "thesis weights",
-            "thesis T",
-            "thesis weights and T in our model",
-            "our weights",
-            "our T",
-            "thesis",
-            "ours",
-            "difference",
-            "status",
-        ],
+        lead = [f"{program.OBJECTIVE_NUMBER[row['objective']]} ({row['objective']})", f"{row['T']:.3f}", f"{r.T:.4f}"]
+        cells, datum = _compare(lead, row, r, at, objective=row["objective"], thesis_T=row["T"])
+        rows.append(cells)
+        data.append(datum)
+    return _section(
+        "table_IV",
+        table,
+        ["objective", "thesis T", "our T"],
         rows,
+        data,
+        "The thesis's weights are evaluated at its T.",
     )
-    md += "\n\n" + AT_WEIGHTS_NOTE
-    return Section("table_IV", f"Table IV: {table['title']}", md, {"rows": data})
 
 
 def _why_not(ctx: Context) -> Section:
@@ -484,11 +373,7 @@ def _why_not(ctx: Context) -> Section:
     for label, task, T, value in checks:
         ref = _reference(ctx, task, T)
         trig = ctx.solve(task, T=T, free_T=False, n_terms=4, terms="trig", base="half-cosine")
-        verdict = (
-            "thesis value is below the best trajectory that exists"
-            if value < ref.objective_value
-            else "possible"
-        )
+        verdict = "thesis value is below the best trajectory that exists" if value < ref.objective_value else "possible"
         rows.append(
             [
                 label,
@@ -634,8 +519,7 @@ def reconciliation(ctx: Context) -> Section:
     }
     thesis_w = np.array([0.1721, -0.2594])
     wdist = {
-        b: float(np.max(np.abs(r.weights.ravel() - thesis_w)))
-        for b, r in (("half-cosine", one), ("cubic", one_c))
+        b: float(np.max(np.abs(r.weights.ravel() - thesis_w))) for b, r in (("half-cosine", one), ("cubic", one_c))
     }
     worst = {b: max(e) for b, e in errs.items()}
     closer = lambda metric: min(metric, key=metric.get)  # noqa: E731
@@ -701,14 +585,10 @@ def reconciliation(ctx: Context) -> Section:
     for label, edit in variants.items():
         dyn = ap.dynamics if edit is None else analytic_dynamics(_variant_robot(edit))
         vals = [
-            program.solve(
-                replace(ap.spec, T=0.69, n_terms=m, terms="trig", base="half-cosine"), dyn
-            ).objective_value
+            program.solve(replace(ap.spec, T=0.69, n_terms=m, terms="trig", base="half-cosine"), dyn).objective_value
             for m in (0, 1, 2, 3)
         ]
-        rows.append(
-            [label] + [f"{num(v)} ({pct(rel_diff(v, t['value']))})" for v, t in zip(vals, vii, strict=True)]
-        )
+        rows.append([label] + [f"{num(v)} ({pct(rel_diff(v, t['value']))})" for v, t in zip(vals, vii, strict=True)])
         data.setdefault("finding_2", {})[label] = vals
     parts.append(
         "**Finding 2: the appendix folds the load into link 2** (m2 = 3.175 + 3.175 kg at LEQ2 = 0.4572 m, "

@@ -203,7 +203,9 @@ def test_compiled_stage_equals_the_sumt_path(task, terms, m):
     spec = replace(exp.spec, terms=terms, n_terms=m)
     fast = program.solve(spec, exp.dynamics)
     slow = program.solve(replace(spec, hessian="exact"), exp.dynamics)
-    assert fast.extra.get("engine") == "compiled gauss-newton" and "engine" not in slow.extra
+    assert "engine" not in slow.extra
+    if exp.dynamics.kernels.has_solver:  # a C compiler is available
+        assert fast.extra.get("engine") == "compiled gauss-newton"
     assert fast.converged and slow.converged
     assert fast.objective_value == pytest.approx(slow.objective_value, rel=1e-10)
     assert fast.weights == pytest.approx(slow.weights, abs=1e-6 * (1 + np.max(np.abs(slow.weights))))
