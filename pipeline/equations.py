@@ -93,16 +93,7 @@ def torques_3r(p: Arm3RParams, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -
     dd23 = dd2 + dd3
     # Eq. 10
     T3 = (
-        l3
-        * m3
-        * (
-            g * c23
-            + a2 * d2**2 * s3
-            + a2 * dd2 * c3
-            + l3 * dd23
-            + a2 * d1sq * c2 * s23
-            + l3 * d1sq * c23 * s23
-        )
+        l3 * m3 * (g * c23 + a2 * d2**2 * s3 + a2 * dd2 * c3 + l3 * dd23 + a2 * d1sq * c2 * s23 + l3 * d1sq * c23 * s23)
         + p.I33_3 * dd23
         + (p.I22_3 - p.I11_3) * (d1sq * s23 * c23)
     )
@@ -110,9 +101,7 @@ def torques_3r(p: Arm3RParams, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -
     T2 = (
         T3
         + l2 * m2 * (g * c2 + l2 * dd2 + l2 * d1sq * s2 * c2)
-        + a2
-        * m3
-        * (g * c2 + a2 * dd2 + l3 * c3 * dd23 - l3 * s3 * d23**2 + l3 * d1sq * s2 * c23 + a2 * d1sq * c2 * s2)
+        + a2 * m3 * (g * c2 + a2 * dd2 + l3 * c3 * dd23 - l3 * s3 * d23**2 + l3 * d1sq * s2 * c23 + a2 * d1sq * c2 * s2)
         + p.I33_2 * dd2
         + (p.I22_2 - p.I11_2) * d1sq * s2 * c2
     )
@@ -122,9 +111,7 @@ def torques_3r(p: Arm3RParams, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -
         + p.I11_2 * (dd1 * s2**2 + 2 * d1 * d2 * s2 * c2)
         + p.I22_3 * c23 * (dd1 * c23 - 2 * d1 * d23 * s23)
         + p.I22_2 * (dd1 * c2**2 - 2 * d1 * d2 * s2 * c2)
-        - m3
-        * (l3 * c23 + a2 * c2)
-        * (2 * a2 * d1 * d2 * s2 + 2 * l3 * d1 * d23 * s23 - a2 * dd1 * c2 - l3 * dd1 * c23)
+        - m3 * (l3 * c23 + a2 * c2) * (2 * a2 * d1 * d2 * s2 + 2 * l3 * d1 * d23 * s23 - a2 * dd1 * c2 - l3 * dd1 * c23)
         - m2 * l2 * c2 * (2 * l2 * d1 * d2 * s2 - l2 * dd1 * c2)
         + p.I33_1 * dd1
     )

@@ -50,9 +50,7 @@ def joint_plot(
     """One joint's displacement, velocity or torque against time for several labelled motions."""
     name, unit, conv = QUANTITY[quantity]
     if slide:  # prismatic joint: metres and newtons
-        unit, conv = {"q": ("m", lambda a: a), "qd": ("m/s", lambda a: a), "tau": ("N", lambda a: a)}[
-            quantity
-        ]
+        unit, conv = {"q": ("m", lambda a: a), "qd": ("m/s", lambda a: a), "tau": ("N", lambda a: a)}[quantity]
     fig, ax = plt.subplots(figsize=(6.4, 4.0))
     for k, (label, tr) in enumerate(curves):
         ax.plot(tr.t, conv(getattr(tr, quantity)[joint]), linestyle=STYLES[k % len(STYLES)], label=label)
@@ -115,9 +113,7 @@ def convergence_plot(
     for k, (label, (m, v)) in enumerate(series.items()):
         v = np.asarray(v, dtype=float)
         y = (v - reference) / abs(reference) if reference else v
-        ax.semilogy(
-            m, np.maximum(np.abs(y), 1e-10), marker="o", linestyle=STYLES[k % len(STYLES)], label=label
-        )
+        ax.semilogy(m, np.maximum(np.abs(y), 1e-10), marker="o", linestyle=STYLES[k % len(STYLES)], label=label)
     ax.set_xlabel("terms per joint")
     ax.set_ylabel(ylabel)
     ax.set_title(title, fontsize=10)

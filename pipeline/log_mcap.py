@@ -246,9 +246,7 @@ class _FrameTree:
             columns.append((frame_id(parent), frame_id(b), pos, quat))
         if self.site is not None:
             site, body, spos, squat = self.site
-            columns.append(
-                (frame_id(body), f"{traj.name}/{site}", np.tile(spos, (N, 1)), np.tile(squat, (N, 1)))
-            )
+            columns.append((frame_id(body), f"{traj.name}/{site}", np.tile(spos, (N, 1)), np.tile(squat, (N, 1))))
         per_frame = [(parent, child, pos.tolist(), quat.tolist()) for parent, child, pos, quat in columns]
         return [[(parent, child, p[k], r[k]) for parent, child, p, r in per_frame] for k in range(N)]
 
@@ -293,9 +291,7 @@ def _model_files(path: Path) -> dict[str, bytes]:
             continue
         files[name] = file.read_bytes()
         # MuJoCo resolves include paths against the main model file's folder
-        pending += [
-            path.parent / inc.get("file", "") for inc in ElementTree.fromstring(files[name]).iter("include")
-        ]
+        pending += [path.parent / inc.get("file", "") for inc in ElementTree.fromstring(files[name]).iter("include")]
     return files
 
 

@@ -146,9 +146,7 @@ def check_simulatable(robot: Robot) -> None:
         elif m.actuator_delay[a] != 0:
             problem = f"delays its control by {m.actuator_delay[a]:g} s"
         if problem:
-            raise InputError(
-                f"{where}: actuator '{name}' {problem}; the simulation needs one motor per joint"
-            )
+            raise InputError(f"{where}: actuator '{name}' {problem}; the simulation needs one motor per joint")
         joint = int(m.actuator_trnid[a, 0])
         if joint in driven:
             jname = robot.joint_names[joint]
@@ -386,9 +384,7 @@ def simulate(
     reference = analytic or inverse
     tau_analytic = reference.torque(z_torque[0], z_torque[1], z_torque[2])
     if not feedback:
-        tau_plan = (
-            tau_analytic if reference is inverse else inverse.torque(z_torque[0], z_torque[1], z_torque[2])
-        )
+        tau_plan = tau_analytic if reference is inverse else inverse.torque(z_torque[0], z_torque[1], z_torque[2])
 
     physics = robot.physics
     m, d = robot.model, robot.data

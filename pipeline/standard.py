@@ -453,9 +453,7 @@ class LinePath:
     def _solve(self, A: np.ndarray, b: np.ndarray) -> np.ndarray:
         return np.linalg.lstsq(A, b, rcond=None)[0]
 
-    def _newton(
-        self, q: np.ndarray, target: np.ndarray, iterations: int
-    ) -> tuple[np.ndarray, np.ndarray, bool, int]:
+    def _newton(self, q: np.ndarray, target: np.ndarray, iterations: int) -> tuple[np.ndarray, np.ndarray, bool, int]:
         """Newton's method on the position: (q, reduced Jacobian at q, converged, iterations)."""
         for it in range(iterations + 1):
             p, Jr = self._reduced(q)
@@ -702,9 +700,7 @@ def plan(
     T = _check_T(T)
     q0, qT = np.asarray(q0, dtype=float), np.asarray(qT, dtype=float)
     if q0.shape != (robot.n,) or qT.shape != (robot.n,):
-        raise InputError(
-            f"standard motion: q0 and qT need {robot.n} values each, got {q0.shape} and {qT.shape}"
-        )
+        raise InputError(f"standard motion: q0 and qT need {robot.n} values each, got {q0.shape} and {qT.shape}")
     if kinematics not in KINEMATICS:
         raise InputError(f"unknown kinematics {kinematics!r} (expected one of {', '.join(KINEMATICS)})")
     if law.space == "joint":  # no end-effector kinematics involved
@@ -879,14 +875,10 @@ def settings(task: Task) -> StandardSettings:
     raw = task.standard
     for key in raw:
         if key not in SETTINGS_KEYS:
-            raise InputError(
-                f"{task.where('standard', key)}: unknown key (expected one of {', '.join(SETTINGS_KEYS)})"
-            )
+            raise InputError(f"{task.where('standard', key)}: unknown key (expected one of {', '.join(SETTINGS_KEYS)})")
     law = raw.get("law", DEFAULT_LAW)
     if law not in LAWS:
-        raise InputError(
-            f"{task.where('standard', 'law')}: unknown value {law!r} (expected one of {', '.join(LAWS)})"
-        )
+        raise InputError(f"{task.where('standard', 'law')}: unknown value {law!r} (expected one of {', '.join(LAWS)})")
 
     def positive(v: Any) -> bool:
         return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) and v > 0
@@ -896,12 +888,8 @@ def settings(task: Task) -> StandardSettings:
         raise InputError(f"{task.where('standard', 'T')}: expected a positive number of seconds, got {T!r}")
     sweep = raw.get("T_sweep", [])
     if not isinstance(sweep, list) or not all(positive(v) for v in sweep):
-        raise InputError(
-            f"{task.where('standard', 'T_sweep')}: expected a list of positive numbers, got {sweep!r}"
-        )
-    return StandardSettings(
-        law=law, T=None if T is None else float(T), T_sweep=tuple(float(v) for v in sweep)
-    )
+        raise InputError(f"{task.where('standard', 'T_sweep')}: expected a list of positive numbers, got {sweep!r}")
+    return StandardSettings(law=law, T=None if T is None else float(T), T_sweep=tuple(float(v) for v in sweep))
 
 
 def plan_experiment(
@@ -914,8 +902,7 @@ def plan_experiment(
     b = exp.spec.boundary
     if np.any(b.qd0) or np.any(b.qdT):
         raise StandardMotionError(
-            f"{exp.task.path}: standard motion: it starts and ends at rest, but [boundary] qd0 or qdT "
-            "is not zero"
+            f"{exp.task.path}: standard motion: it starts and ends at rest, but [boundary] qd0 or qdT is not zero"
         )
     return plan(exp.robot, b.q0, b.qT, T, law or s.law, where=str(exp.task.path), kinematics=kinematics)
 

@@ -186,9 +186,7 @@ def _minimise_penalty(
         ev = nlp.evaluate(x, 2)
         if stop is not None and stop(x):
             return x, ev, it, Status.CONVERGED
-        if P_prev - P0 <= 1e-16 * (1.0 + abs(P0)) and alpha * np.max(np.abs(d)) <= 1e-15 * (
-            1.0 + np.max(np.abs(x))
-        ):
+        if P_prev - P0 <= 1e-16 * (1.0 + abs(P0)) and alpha * np.max(np.abs(d)) <= 1e-15 * (1.0 + np.max(np.abs(x))):
             return x, ev, it, Status.CONVERGED
     return x, ev, opts.max_newton, Status.MAX_NEWTON
 
@@ -240,9 +238,7 @@ def minimize(nlp: NLP, x0: Sequence[float] | np.ndarray, options: Options | None
 
     ev = nlp.evaluate(x, 1)
     if not _finite(ev.f, ev.g, ev.h):
-        return _result(
-            x, ev, Status.NOT_FINITE, 0, 0, t_start, math.nan, history, "f, g or h not finite at x0"
-        )
+        return _result(x, ev, Status.NOT_FINITE, 0, 0, t_start, math.nan, history, "f, g or h not finite at x0")
 
     # Step 1: an interior point
     if ev.g.size and np.any(ev.g <= 0):
@@ -283,9 +279,7 @@ def minimize(nlp: NLP, x0: Sequence[float] | np.ndarray, options: Options | None
         start = x
         if opts.extrapolate and x_ext is not None:
             ev_ext = nlp.evaluate(x_ext, 0)
-            if _finite(ev_ext.f, ev_ext.g, ev_ext.h) and _penalty(ev_ext, r) < _penalty(
-                nlp.evaluate(x, 0), r
-            ):
+            if _finite(ev_ext.f, ev_ext.g, ev_ext.h) and _penalty(ev_ext, r) < _penalty(nlp.evaluate(x, 0), r):
                 start = x_ext
         x_new, ev, its, st = _minimise_penalty(nlp, start, r, opts)
         newton_total += its

@@ -202,9 +202,7 @@ def load_task(path: str | Path) -> Task:
             got[key] = _check(where, kind, src[key])
             choices = CHOICES.get((table, key))
             if choices and got[key] not in choices:
-                raise InputError(
-                    f"{where}: unknown value {got[key]!r} (expected one of {', '.join(choices)})"
-                )
+                raise InputError(f"{where}: unknown value {got[key]!r} (expected one of {', '.join(choices)})")
         if table in ("simulation", "standard"):
             got = dict(src)
         values[table] = got

@@ -110,8 +110,7 @@ def check_trajectories(robot: Robot, trajectories: list[Trajectory]) -> None:
         n = len(traj.joint_names)
         if tuple(traj.joint_names) != robot.joint_names:
             raise ValueError(
-                f"trajectory {traj.name!r} has joints {tuple(traj.joint_names)}, "
-                f"the robot {robot.joint_names}"
+                f"trajectory {traj.name!r} has joints {tuple(traj.joint_names)}, the robot {robot.joint_names}"
             )
         shapes = {key: (n, N) for key in ("q", "qd", "qdd", "tau")} | {"ee": (3, N)}
         if traj.tau_analytic is not None:

@@ -85,9 +85,7 @@ def test_half_cosine_base_is_the_appendix_formula():
     for i in range(2):
         d = BND.qT[i] - BND.q0[i]
         q = BND.q0[i] + 0.5 * d * (1 - np.cos(np.pi * t / T)) + c[i, 0] * (1 - np.cos(2 * np.pi * t / T))
-        qd = np.pi / (2 * T) * d * np.sin(np.pi * t / T) + c[i, 0] * (2 * np.pi / T) * np.sin(
-            2 * np.pi * t / T
-        )
+        qd = np.pi / (2 * T) * d * np.sin(np.pi * t / T) + c[i, 0] * (2 * np.pi / T) * np.sin(2 * np.pi * t / T)
         qdd = np.pi**2 / (2 * T**2) * d * np.cos(np.pi * t / T) + c[i, 0] * (2 * np.pi / T) ** 2 * np.cos(
             2 * np.pi * t / T
         )
@@ -102,9 +100,7 @@ def test_polynomial_terms_are_eq_20():
     tb = exp.term_basis(t / T, T).value
     for j in (1, 2):
         assert tb[0, j - 1] == pytest.approx(t ** (1 + j) * (T - t) ** 2, abs=1e-15)
-        assert tb[1, j - 1] == pytest.approx(
-            (1 + j) * t**j * (T - t) ** 2 - 2 * t ** (j + 1) * (T - t), abs=1e-14
-        )
+        assert tb[1, j - 1] == pytest.approx((1 + j) * t**j * (T - t) ** 2 - 2 * t ** (j + 1) * (T - t), abs=1e-14)
 
 
 def test_zero_terms_is_the_base_alone():

@@ -183,9 +183,7 @@ def test_mcap_metadata_and_model_attachment(experiment, mcap_file):
     assert attachments[robot.path.name].data == robot.path.read_bytes()
 
 
-def _compose(
-    frames: dict[str, tuple[str, np.ndarray, np.ndarray]], child: str
-) -> tuple[np.ndarray, np.ndarray]:
+def _compose(frames: dict[str, tuple[str, np.ndarray, np.ndarray]], child: str) -> tuple[np.ndarray, np.ndarray]:
     """World pose (position, quaternion wxyz) of a frame, up the FrameTransforms tree."""
     pos, quat = np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0])
     while child != "world":
@@ -378,9 +376,7 @@ def test_rrd_geometry_matches_the_mjcf_geoms(experiment, rrd_file):
         else:
             center = np.array(geom[f"{archetype}:centers"][0][0])
         if archetype == "Ellipsoids3D":
-            np.testing.assert_allclose(
-                geom["Ellipsoids3D:half_sizes"][0][0], [m.geom_size[g][0]] * 3, atol=1e-6
-            )
+            np.testing.assert_allclose(geom["Ellipsoids3D:half_sizes"][0][0], [m.geom_size[g][0]] * 3, atol=1e-6)
         if archetype == "Cylinders3D":
             assert geom["Cylinders3D:lengths"][0][0] == pytest.approx(2 * m.geom_size[g][1], abs=1e-6)
         # into the world by the body's pose (the world body's geoms are already there)
@@ -459,9 +455,7 @@ def test_an_interrupted_write_leaves_no_file(experiment, tmp_path, monkeypatch, 
     assert list(tmp_path.iterdir()) == [previous]
 
 
-@pytest.mark.parametrize(
-    ("writer", "suffix"), [(write_mcap, "mcap"), (write_rrd, "rrd")], ids=["mcap", "rrd"]
-)
+@pytest.mark.parametrize(("writer", "suffix"), [(write_mcap, "mcap"), (write_rrd, "rrd")], ids=["mcap", "rrd"])
 def test_inputs_that_cannot_be_logged_are_refused_before_writing(experiment, tmp_path, writer, suffix):
     robot, trajectories = experiment
     path = tmp_path / f"x.{suffix}"

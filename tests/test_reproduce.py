@@ -69,9 +69,7 @@ def test_manifest_lists_every_file_with_its_checksum(quick_runs):
 def test_logged_recordings_verify_and_read_back(quick_runs):
     out = quick_runs[0]
     rerun = Path(sys.executable).with_name("rerun")
-    proc = subprocess.run(
-        [str(rerun), "rrd", "verify", str(out / "task_a_prime.rrd")], capture_output=True, text=True
-    )
+    proc = subprocess.run([str(rerun), "rrd", "verify", str(out / "task_a_prime.rrd")], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     from mcap.reader import make_reader
 

@@ -270,9 +270,7 @@ def test_scene_adds_a_floor_and_a_light_and_keeps_the_dynamics(arm):
     floor = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "floor")
     assert floor >= 0 and m.geom_type[floor] == mujoco.mjtGeom.mjGEOM_PLANE
     q, qd, qdd = random_states(bare.n, 50, seed=5)
-    np.testing.assert_array_equal(
-        MujocoDynamics(scene).torque(q, qd, qdd), MujocoDynamics(bare).torque(q, qd, qdd)
-    )
+    np.testing.assert_array_equal(MujocoDynamics(scene).torque(q, qd, qdd), MujocoDynamics(bare).torque(q, qd, qdd))
     z_floor = m.geom_pos[floor][2]
     if arm == "arm2r":  # joint 1 at the origin; the floor is below the whole reach
         assert z_floor == pytest.approx(-1.3) and z_floor < -(0.6096 + 0.6096)

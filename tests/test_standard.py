@@ -177,9 +177,7 @@ def _closed_form_2r(p, q0: np.ndarray, qT: np.ndarray, T: float, t: np.ndarray) 
     a1, a2 = p.a1, p.a2
 
     def fk(q):
-        return np.array(
-            [a1 * np.cos(q[0]) + a2 * np.cos(q[0] + q[1]), a1 * np.sin(q[0]) + a2 * np.sin(q[0] + q[1])]
-        )
+        return np.array([a1 * np.cos(q[0]) + a2 * np.cos(q[0] + q[1]), a1 * np.sin(q[0]) + a2 * np.sin(q[0] + q[1])])
 
     P0, P1 = fk(q0), fk(qT)
     u = MT.scaled(t, T)
@@ -214,9 +212,7 @@ def task_cd():
 def test_2r_line_motion_equals_closed_form_inverse_kinematics(task_a):
     b = task_a.spec.boundary
     T = 0.45
-    t = np.random.default_rng(6).permutation(
-        np.concatenate([[0.0, T], np.random.default_rng(7).uniform(0, T, 200)])
-    )
+    t = np.random.default_rng(6).permutation(np.concatenate([[0.0, T], np.random.default_rng(7).uniform(0, T, 200)]))
     z = standard.standard_motion(task_a.robot, b.q0, b.qT, T, "modified-trapezoid", t)  # any order of t
     ref = _closed_form_2r(task_a.dynamics.params, b.q0, b.qT, T, t)
     assert np.max(np.abs(_wrap(z[0] - ref[0]))) < 1e-10
@@ -306,9 +302,7 @@ def test_a_line_near_the_base_is_refused_by_its_condition_number(tmp_path):
     assert standard.COND_MAX < cond <= standard.COND_RATIO * standard.COND_MAX
     assert abs(float(message.split("at t = ")[1].split(" ")[0]) - 0.25) < 1e-3
     # further from the base the same line motion is accepted, with its condition number reported
-    ok = standard.plan_experiment(
-        prepare(_task_file(tmp_path, DATA / "task_through_base.toml", qT=[268.0, 232.0]))
-    )
+    ok = standard.plan_experiment(prepare(_task_file(tmp_path, DATA / "task_through_base.toml", qT=[268.0, 232.0])))
     assert 10 < ok.path.max_condition < standard.COND_MAX
 
 
@@ -362,8 +356,7 @@ def test_objectives_converge_and_match_independent_quadrature(task_a):
 
     edges = list(T * MT.panels)
     ref = sum(
-        quad(lambda t: np.sum(tau(t) ** 2), a, c, epsabs=0, epsrel=1e-12)[0]
-        for a, c in itertools.pairwise(edges)
+        quad(lambda t: np.sum(tau(t) ** 2), a, c, epsabs=0, epsrel=1e-12)[0] for a, c in itertools.pairwise(edges)
     )
     assert values[2] == pytest.approx(ref, rel=1e-10)
     ref_abs = sum(
