@@ -195,9 +195,9 @@ def comparisons(ctx: Context) -> Section:
         if thesis_value:
             note += f"; the thesis prints {num(thesis_value, 2)}"
         note += (
-            f". The optimal program lowers objective 1 by "
-            f"{pct(-rel_diff(cols[0][1], std.objective_value))} against the standard motion; the best "
-            f"known program by {pct(-rel_diff(best.objective_value, std.objective_value))}."
+            f". Objective 1 against the standard motion's: the thesis's program "
+            f"{pct(rel_diff(cols[0][1], std.objective_value))}, the best known program "
+            f"{pct(rel_diff(best.objective_value, std.objective_value))}."
         )
         parts.append(f"### {e['label']}\n\n" + md_table(["", *[c[0] for c in cols]], rows) + "\n\n" + note)
         data[key] = {
