@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline import __version__, fileio, program
+from pipeline import __version__, fileio, program, quadrature
 from pipeline.experiment import Experiment, prepare
 from pipeline.robot import MujocoDynamics, analytic_dynamics, load_robot
 
@@ -258,7 +258,7 @@ def _compare(lead: list, thesis_row: dict, r: program.ProgramResult, at: float, 
 
 
 def _section(key: str, table: dict, header: list[str], rows: list, data: list, note: str = "", **extra) -> Section:
-    md = md_table([*header, *COMPARE_HEADER], rows) + "\n\n" + (note + " " if note else "") + AT_WEIGHTS_NOTE
+    md = md_table([*header, *COMPARE_HEADER], rows) + "\n\n" + AT_WEIGHTS_NOTE + ("\n\n" + note if note else "")
     return Section(key, f"Table {key.split('_')[1]}: {table['title']}", md, {"rows": data, **extra})
 
 
@@ -324,9 +324,76 @@ def _time_table(ctx: Context, key: str, table: dict) -> Section:
         f"Our least value: {num(best['ours'], 2)} at T = {best['T']:.4f} s. The thesis's weights are "
         "evaluated at its T."
     )
+    checks = [
+        _stationarity(ctx, task, row) for row, d in zip(table["rows"], data, strict=True) if d["status"] == "differs"
+    ]
+    if checks:
+        note += (
+            "\n\nWhere a row differs, is the thesis's converged point a minimum of the published model? "
+            "The relative gradient (each component times its variable's scale, over the objective), the "
+            "fixed-T optimum just below and above the thesis's T (a free-T minimum is a minimum of that "
+            "curve), and where descent from the thesis's point goes:\n\n"
+            + md_table(
+                [
+                    "start T",
+                    "thesis point in our model",
+                    "largest relative gradient",
+                    "fixed-T optimum at 0.9 T, T, 1.1 T",
+                    "descent from the thesis's point",
+                ],
+                [c["row"] for c in checks],
+            )
+        )
+        for d, c in zip([d for d in data if d["status"] == "differs"], checks, strict=True):
+            d["stationarity"] = c["data"]
     return _section(
         key, table, ["start T [s]", "thesis T", "our T"], rows, data, note, best_T=best["T"], best_value=best["ours"]
     )
+
+
+def _stationarity(ctx: Context, task: str, row: dict) -> dict:
+    """Evidence on a thesis free-T point (one trig term): gradient, T profile, descent from it."""
+    exp = ctx.experiments[task]
+    spec = replace(
+        exp.spec, n_terms=1, free_T=True, objective="effort", terms="trig", base="half-cosine", hessian="exact"
+    )
+    w = np.array(row["weights"], dtype=float).reshape(exp.robot.n, 1)
+    rule = quadrature.gauss_legendre(48)
+    nlp = program.MotionNLP(spec, exp.dynamics, rule.s, rule.w)
+    ev = nlp.evaluate(nlp.pack(w, row["T"]), 1)
+    scale = np.append(np.maximum(np.abs(w.ravel()), 0.05), row["T"])
+    rel_grad = float(np.max(np.abs(ev.df * scale)) / abs(ev.f))
+    profile = [
+        ctx.solve(
+            task, T=row["T"] * k, free_T=False, n_terms=1, objective="effort", terms="trig", base="half-cosine"
+        ).objective_value
+        for k in (0.9, 1.0, 1.1)
+    ]
+    descent = program.solve(spec, exp.dynamics, w, row["T"])
+    shape = (
+        "a local maximum of the curve"
+        if profile[1] > max(profile[0], profile[2])
+        else "a local minimum of the curve"
+        if profile[1] < min(profile[0], profile[2])
+        else "on a slope"
+    )
+    cells = [
+        row["start_T"],
+        f"T = {row['T']:.4f} s: {num(ev.f, 2)} (printed {num(row['value'], 1)})",
+        f"{rel_grad:.3f}",
+        ", ".join(num(v, 1) for v in profile) + f" ({shape})",
+        f"T = {descent.T:.4f} s, {num(descent.objective_value, 2)}",
+    ]
+    return {
+        "row": cells,
+        "data": {
+            "value_at_thesis_point": ev.f,
+            "relative_gradient": rel_grad,
+            "profile": profile,
+            "descent_T": descent.T,
+            "descent_value": descent.objective_value,
+        },
+    }
 
 
 def table_iv(ctx: Context, table: dict) -> Section:
