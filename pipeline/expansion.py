@@ -51,7 +51,7 @@ class TermFamily:
         s = np.asarray(s, dtype=float)
         g = cached_shapes(self.name, m, s, self.shapes)  # (4, m, N)
         p = np.array([self.power(j) for j in range(1, m + 1)], dtype=float)[:, None]
-        return ScaledBasis.build(g, p, s, T)
+        return ScaledBasis(g, p, s, T)
 
 
 _SHAPE_CACHE: dict[tuple[str, int, bytes], np.ndarray] = {}
@@ -90,10 +90,6 @@ class ScaledBasis:
     @staticmethod
     def empty(N: int) -> ScaledBasis:
         return ScaledBasis(np.zeros((4, 0, N)), np.zeros((0, 1)), np.zeros(N), 1.0)
-
-    @staticmethod
-    def build(g: np.ndarray, p: np.ndarray, s: np.ndarray, T: float) -> ScaledBasis:
-        return ScaledBasis(g, p, s, T)
 
     def _combined(self, a: np.ndarray) -> np.ndarray:
         return a if self._coef is None else np.einsum("dpk,pi->dik", a, self._coef)

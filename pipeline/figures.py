@@ -31,6 +31,16 @@ QUANTITY = {
 PLANES = {"xz": (0, 2, "x [m]", "z [m]"), "xy": (0, 1, "x [m]", "y [m]"), "yz": (1, 2, "y [m]", "z [m]")}
 
 
+def _finish(fig: plt.Figure, ax: plt.Axes, path: str | Path, title: str, xlabel: str, ylabel: str) -> Path:
+    """Labels, title, grid and legend, then the file (every figure is finished the same way)."""
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title, fontsize=10)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    return _save(fig, path)
+
+
 def _save(fig: plt.Figure, path: str | Path) -> Path:
     path = Path(path)
     with atomic_path(path) as tmp:
@@ -54,12 +64,7 @@ def joint_plot(
     fig, ax = plt.subplots(figsize=(6.4, 4.0))
     for k, (label, tr) in enumerate(curves):
         ax.plot(tr.t, conv(getattr(tr, quantity)[joint]), linestyle=STYLES[k % len(STYLES)], label=label)
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel(f"joint {joint + 1} {name} [{unit}]")
-    ax.set_title(title, fontsize=10)
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
-    return _save(fig, path)
+    return _finish(fig, ax, path, title, "time [s]", f"joint {joint + 1} {name} [{unit}]")
 
 
 def series_plot(
@@ -69,12 +74,7 @@ def series_plot(
     fig, ax = plt.subplots(figsize=(6.4, 4.0))
     for k, (label, x, y) in enumerate(curves):
         ax.plot(x, y, linestyle=STYLES[k % len(STYLES)], label=label)
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel(ylabel)
-    ax.set_title(title, fontsize=10)
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
-    return _save(fig, path)
+    return _finish(fig, ax, path, title, "time [s]", ylabel)
 
 
 def path_plot(
@@ -92,13 +92,8 @@ def path_plot(
     for name, p in (stations or {}).items():
         ax.plot(p[i], p[j], "ko", ms=4)
         ax.annotate(name, (p[i], p[j]), textcoords="offset points", xytext=(5, 5), fontsize=9)
-    ax.set_xlabel(xl)
-    ax.set_ylabel(yl)
     ax.set_aspect("equal", adjustable="datalim")
-    ax.set_title(title, fontsize=10)
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
-    return _save(fig, path)
+    return _finish(fig, ax, path, title, xl, yl)
 
 
 def convergence_plot(
@@ -114,9 +109,4 @@ def convergence_plot(
         v = np.asarray(v, dtype=float)
         y = (v - reference) / abs(reference) if reference else v
         ax.semilogy(m, np.maximum(np.abs(y), 1e-10), marker="o", linestyle=STYLES[k % len(STYLES)], label=label)
-    ax.set_xlabel("terms per joint")
-    ax.set_ylabel(ylabel)
-    ax.set_title(title, fontsize=10)
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
-    return _save(fig, path)
+    return _finish(fig, ax, path, title, "terms per joint", ylabel)

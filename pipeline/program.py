@@ -407,23 +407,30 @@ class MotionNLP:
     def _eval_effort(self, order, c, T, extra, Z, tau, J, G, tau_hess):
         w = self.w
         S = float(np.sum(w * np.sum(tau**2, axis=0)))
+        dS = 2.0 * np.einsum("k,ik,ika->a", w, tau, J) if order >= 1 else None
+        exact = not self.gauss_newton
+
+        def hess_S() -> np.ndarray:
+            Jw = (J * np.sqrt(w)[None, :, None]).reshape(tau.size, self.nv)
+            H = 2.0 * (Jw.T @ Jw)  # Gauss-Newton part; the rest is the torques' curvature
+            return H + tau_hess(2.0 * w * tau) if exact else H
+
+        return self._integral(order, T, S, dS, hess_S)
+
+    def _integral(self, order: int, T: float, S: float, dS: np.ndarray | None, hess_S) -> sumt.Evaluation:
+        """An integral objective f = T S(x) from S, its gradient and a function giving its Hessian
+        (T enters both explicitly, as the length of the interval, and through S)."""
         ev = sumt.Evaluation(f=T * S, g=np.zeros(0), h=np.zeros(0))
         if order >= 1:
-            dS = 2.0 * np.einsum("k,ik,ika->a", w, tau, J)
             ev.df = T * dS
             if self.iT is not None:
                 ev.df[self.iT] += S
             ev.dg = np.zeros((0, self.n))
             ev.dh = np.zeros((0, self.n))
         if order >= 2:
-            exact = not self.gauss_newton
 
             def hess(sigma, mu_g, mu_h):
-                Jw = (J * np.sqrt(w)[None, :, None]).reshape(tau.size, self.nv)
-                H = 2.0 * (Jw.T @ Jw)  # Gauss-Newton part; the rest is the torques' curvature
-                if exact:
-                    H = H + tau_hess(2.0 * w * tau)
-                H = T * H
+                H = T * hess_S()
                 if self.iT is not None:
                     H[self.iT, :] += dS
                     H[:, self.iT] += dS
@@ -436,29 +443,18 @@ class MotionNLP:
         w = self.w
         qd = Z[1]
         S = float(np.sum(w * np.sum(tau * qd, axis=0)))
-        ev = sumt.Evaluation(f=T * S, g=np.zeros(0), h=np.zeros(0))
+        dS = None
         if order >= 1:
             Gqd = G[1]  # (n, N, nv)
             dS = np.einsum("k,ik,ika->a", w, qd, J) + np.einsum("k,ik,ika->a", w, tau, Gqd)
-            ev.df = T * dS
-            if self.iT is not None:
-                ev.df[self.iT] += S
-            ev.dg = np.zeros((0, self.n))
-            ev.dh = np.zeros((0, self.n))
-        if order >= 2:
 
-            def hess(sigma, mu_g, mu_h):
-                cross = np.einsum("k,ika,ikb->ab", w, J, Gqd)
-                mu_extra = np.zeros((3, *tau.shape))
-                mu_extra[1] = w * tau
-                H = T * (cross + cross.T + tau_hess(w * qd, mu_extra))
-                if self.iT is not None:
-                    H[self.iT, :] += dS
-                    H[:, self.iT] += dS
-                return sigma * H
+        def hess_S() -> np.ndarray:
+            cross = np.einsum("k,ika,ikb->ab", w, J, Gqd)
+            mu_extra = np.zeros((3, *tau.shape))
+            mu_extra[1] = w * tau
+            return cross + cross.T + tau_hess(w * qd, mu_extra)
 
-            ev.hess = hess
-        return ev
+        return self._integral(order, T, S, dS, hess_S)
 
     def _eval_peak(self, order, c, T, extra, Z, tau, J, G, tau_hess):
         z = float(extra[0])
@@ -579,10 +575,6 @@ def _romberg_level_at(spec: ProgramSpec, dyn: Dynamics, c: np.ndarray, T: float)
     return level
 
 
-def _run(nlp: MotionNLP, x0: np.ndarray, options: sumt.Options | None) -> sumt.Result:
-    return sumt.minimize(nlp, x0, options)
-
-
 def solve(
     spec: ProgramSpec,
     dyn: Dynamics,
@@ -605,7 +597,7 @@ def solve(
     if run_spec.objective == "peak":
         nodes = quadrature.chebyshev_lobatto(run_spec.peak_nodes)
         nlp = MotionNLP(run_spec, dyn, nodes, None)
-        res = _run(nlp, nlp.start(c0, T0), options)
+        res = sumt.minimize(nlp, nlp.start(c0, T0), options)
         iterations, outer = res.newton_iterations, res.outer_iterations
         for _ in range(PEAK_EXCHANGE_ROUNDS):
             c, T, extra = nlp.split(res.x)
@@ -620,14 +612,14 @@ def solve(
             # close to it on the barrier trajectory (small margin, small r)
             x0 = nlp.start(c, T, margin=1e-3)
             warm = replace(options or sumt.Options(), r0=1e-5 * float(x0[nlp.nv]) / (2 * len(nodes)))
-            res = _run(nlp, x0, warm)
+            res = sumt.minimize(nlp, x0, warm)
             iterations += res.newton_iterations
             outer += res.outer_iterations
     else:
         size = _romberg_level_at(run_spec, dyn, c0, T0) if run_spec.quadrature == "romberg" else auto_nodes(run_spec)
         rule = _integral_rule(run_spec, size)
         nlp = MotionNLP(run_spec, dyn, rule.s, rule.w)
-        res = _run(nlp, nlp.start(c0, T0), options)
+        res = sumt.minimize(nlp, nlp.start(c0, T0), options)
         iterations, outer = res.newton_iterations, res.outer_iterations
         # The appendix's Romberg refines per evaluation; here a rule is fixed during a solve (so
         # the objective is smooth) and the solve is repeated, warm, until the rule the optimum
@@ -640,7 +632,7 @@ def solve(
             size = needed
             rule = _integral_rule(run_spec, size)
             nlp = MotionNLP(run_spec, dyn, rule.s, rule.w)
-            res = _run(nlp, nlp.start(c, T), options)
+            res = sumt.minimize(nlp, nlp.start(c, T), options)
             iterations += res.newton_iterations
             outer += res.outer_iterations
 

@@ -22,6 +22,16 @@ def _base(family: str) -> str:
     return "cubic" if family == "poly" else "half-cosine"
 
 
+def _family_values(ctx: Context, task: str, T: float, objective: str, family: str, terms) -> list[float]:
+    """Optimum of an objective at fixed T for each number of terms of one family."""
+    return [
+        ctx.solve(
+            task, T=T, free_T=False, objective=objective, terms=family, base=_base(family), n_terms=m
+        ).objective_value
+        for m in terms
+    ]
+
+
 def _reference(ctx: Context, task: str, T: float) -> tuple[float, dict]:
     exp = ctx.experiments[task]
     spec = replace(exp.spec, T=T, free_T=False, objective="effort")
@@ -46,12 +56,7 @@ def convergence(ctx: Context) -> Section:
         )
         table, series = [], {}
         for fam in FAMILIES:
-            vals = [
-                ctx.solve(
-                    task, T=T, free_T=False, objective="effort", terms=fam, base=_base(fam), n_terms=m
-                ).objective_value
-                for m in EFFORT_TERMS
-            ]
+            vals = _family_values(ctx, task, T, "effort", fam, EFFORT_TERMS)
             series[fam] = (EFFORT_TERMS, vals)
             table.append([fam, *[f"{num(v, 2)} ({pct(rel_diff(v, ref))})" for v in vals]])
         path = ctx.out_dir / "figures" / f"beyond_convergence_{task}.png"
@@ -78,12 +83,7 @@ def convergence(ctx: Context) -> Section:
         )
         rows = []
         for fam in PEAK_FAMILIES:
-            vals = [
-                ctx.solve(
-                    task, T=T, free_T=False, objective="peak", terms=fam, base=_base(fam), n_terms=m
-                ).objective_value
-                for m in PEAK_TERMS
-            ]
+            vals = _family_values(ctx, task, T, "peak", fam, PEAK_TERMS)
             rows.append([fam, *[f"{num(v, 2)} ({pct(rel_diff(v, col.objective_value))})" for v in vals]])
         data.setdefault("peak", {})[task] = {"collocation": col.objective_value}
         peak_parts.append(

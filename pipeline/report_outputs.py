@@ -8,9 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline import __version__, figures, fileio, program, simulate, standard
+from pipeline import __version__, figures, fileio, program, standard
 from pipeline.reproduce import BEST_FAMILY, BEST_TERMS, THESIS_EXPERIMENTS, Context, Section, md_table
-from pipeline.robot import AnalyticDynamics
 from pipeline.trajectory import Trajectory, end_effector_path, from_states
 
 SAMPLES = 401  # samples of a planned motion in figures and logs
@@ -63,12 +62,7 @@ def logs(ctx: Context) -> Section:
             program_trajectory(ctx, e["task"], best, "best_known"),
             ctx.standard_trajectory(key),
         ]
-        analytic = exp.dynamics if isinstance(exp.dynamics, AnalyticDynamics) else None
-
-        def plan(t, opt=opt):
-            return program.states(opt.spec, opt.weights, opt.T, np.atleast_1d(t))
-
-        sim = simulate.simulate(exp.robot, plan, opt.T, "feedforward", analytic=analytic)
+        sim = ctx.simulation(e["task"], opt, "feedforward")
         trajs.append(sim.to_trajectory(exp.robot))
         std = ctx.standard(key)
         metadata = {

@@ -6,6 +6,8 @@ import numpy as np
 
 from pipeline import program, standard
 from pipeline.reproduce import (
+    BEST_FAMILY,
+    BEST_TERMS,
     THESIS_EXPERIMENTS,
     Context,
     Section,
@@ -134,6 +136,23 @@ def _paths(exp, result: program.ProgramResult, samples: int = 401):
     return end_effector_path(exp.robot, z[0])
 
 
+def _program_column(label: str, exp, r: program.ProgramResult, ee: np.ndarray, p0: np.ndarray, p1: np.ndarray) -> tuple:
+    """(label, objective 1, objective 2, peak torques, path length, largest deviation from p0-p1)."""
+    effort = (
+        r.objective_value
+        if r.objective == "effort"
+        else program.objective_value(r.spec, exp.dynamics, r.weights, r.T, "effort")
+    )
+    return (
+        label,
+        effort,
+        program.objective_value(r.spec, exp.dynamics, r.weights, r.T, "abs"),
+        r.peak_torque,
+        standard.path_length(ee),
+        standard.max_deviation_from_line(ee, p0, p1),
+    )
+
+
 def comparisons(ctx: Context) -> Section:
     """For each thesis experiment: the optimal program beside the standard motion at its T."""
     parts, data = [], {}
@@ -148,25 +167,10 @@ def comparisons(ctx: Context) -> Section:
         p0, p1 = traj_std.ee[:, 0], traj_std.ee[:, -1]
         ee_opt, ee_best = _paths(exp, opt), _paths(exp, best)
         joints = exp.robot.joint_names
+
         cols = [
-            (
-                "optimal (thesis's program)",
-                opt.objective_value
-                if opt.objective == "effort"
-                else program.objective_value(opt.spec, exp.dynamics, opt.weights, opt.T, "effort"),
-                program.objective_value(opt.spec, exp.dynamics, opt.weights, opt.T, "abs"),
-                opt.peak_torque,
-                standard.path_length(ee_opt),
-                standard.max_deviation_from_line(ee_opt, p0, p1),
-            ),
-            (
-                "best known (legendre, 12 terms, objective 1)",
-                best.objective_value,
-                program.objective_value(best.spec, exp.dynamics, best.weights, best.T, "abs"),
-                best.peak_torque,
-                standard.path_length(ee_best),
-                standard.max_deviation_from_line(ee_best, p0, p1),
-            ),
+            _program_column("optimal (thesis's program)", exp, opt, ee_opt, p0, p1),
+            _program_column(f"best known ({BEST_FAMILY}, {BEST_TERMS} terms, objective 1)", exp, best, ee_best, p0, p1),
             (
                 "standard (straight line, modified trapezoid)",
                 std.objective_value,

@@ -12,13 +12,6 @@ TORQUE_TOL = 1e-6  # N m: feedforward agreement of Eqs. 8-12 with MuJoCo
 TRACKING_TOL = 1e-4  # rad: computed-torque tracking
 
 
-def _program_plan(result: program.ProgramResult):
-    def plan(t: np.ndarray) -> np.ndarray:
-        return program.states(result.spec, result.weights, result.T, np.atleast_1d(t))
-
-    return plan
-
-
 def _label(task: str, r: program.ProgramResult) -> str:
     s = r.spec
     return f"{task}: {s.n_terms} {s.terms}, {s.objective}, T = {r.T:.4f}" + (" (free)" if s.free_T else "")
@@ -49,11 +42,8 @@ def validation(ctx: Context) -> Section:
         if key in seen:
             continue
         seen.add(key)
-        exp = ctx.experiments[task]
-        analytic = exp.dynamics if isinstance(exp.dynamics, AnalyticDynamics) else None
-        plan = _program_plan(r)
-        ff = simulate.simulate(exp.robot, plan, r.T, "feedforward", analytic=analytic)
-        ct = simulate.simulate(exp.robot, plan, r.T, "computed-torque", analytic=analytic)
+        ff = ctx.simulation(task, r, "feedforward")
+        ct = ctx.simulation(task, r, "computed-torque")
         row, d = _row(_label(task, r), ff, ct)
         rows.append(row)
         data.append({"program": row[0], **d})

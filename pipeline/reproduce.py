@@ -146,6 +146,23 @@ class Context:
             self.cache[k] = standard.to_trajectory(self.experiments[e["task"]], e["T"], samples=samples)
         return self.cache[k]
 
+    def simulation(self, task: str, r: program.ProgramResult, controller: str):
+        """A program replayed in MuJoCo at the default time step (memoised: the validation table
+        and the logs replay the same programs)."""
+        from pipeline import simulate
+        from pipeline.robot import AnalyticDynamics
+
+        k = ("simulation", task, r.spec.terms, r.spec.base, round(r.T, 12), r.weights.tobytes(), controller)
+        if k not in self.cache:
+            exp = self.experiments[task]
+
+            def plan(t: np.ndarray) -> np.ndarray:
+                return program.states(r.spec, r.weights, r.T, np.atleast_1d(t))
+
+            analytic = exp.dynamics if isinstance(exp.dynamics, AnalyticDynamics) else None
+            self.cache[k] = simulate.simulate(exp.robot, plan, r.T, controller, analytic=analytic)
+        return self.cache[k]
+
     def programs(self) -> list[tuple[str, program.ProgramResult]]:
         """Every program solved so far, with the task it belongs to."""
         return [
