@@ -147,3 +147,63 @@ def test_infeasible_start_goes_through_phase_1(a_prime):
     spec_b = replace(spec, bounds=_limits(2, tau=bound))
     fast, slow = _both(spec_b, a_prime.dynamics)
     assert fast.objective_value == pytest.approx(slow.objective_value, rel=1e-7)
+
+
+def test_least_time_runs_in_compiled_stages_and_equals_the_python_path(a_prime):
+    # f = T in the compiled stage: the same least time as the Python stages, within the limits
+    bound = np.array([120.0, 60.0])
+    spec = replace(
+        a_prime.spec,
+        objective="time",
+        free_T=True,
+        T=1.0,
+        terms="bspline",
+        base="cubic",
+        n_terms=12,
+        bounds=_limits(2, tau=bound),
+    )
+    fast, slow = _both(spec, a_prime.dynamics)
+    assert pytest.approx(slow.T, rel=1e-7) == fast.T
+    assert fast.objective_value == fast.T
+    t = np.linspace(0, fast.T, 20001)
+    peak = np.max(np.abs(fast.torques(t)), axis=1)
+    assert np.all(peak <= bound * (1 + 2 * ritz.BOUND_EXCHANGE_RTOL))
+    assert np.max(peak / bound) > 0.999  # a least time rides its limits
+
+
+def test_a_start_outside_the_limits_is_slowed_down_into_them(a_prime):
+    # free T: the start replayed slower is within the torque limits, near them (no phase 1)
+    bound = np.array([120.0, 60.0])
+    spec = replace(
+        a_prime.spec,
+        objective="time",
+        free_T=True,
+        T=0.3,
+        terms="bspline",
+        base="cubic",
+        n_terms=8,
+        bounds=_limits(2, tau=bound),
+    )
+    nlp = ritz.CompiledNLP(spec, a_prime.dynamics, ritz.constraint_nodes(spec), None)
+    x0 = nlp.start(np.zeros((2, 8)), 0.3)
+    assert np.any(nlp.evaluate(x0, 0).g <= 0)  # the base motion in 0.3 s exceeds a limit
+    x = ritz.slowed_start(nlp, x0)
+    assert np.all(nlp.evaluate(x, 0).g > 0)
+    np.testing.assert_array_equal(x[: nlp.nc], x0[: nlp.nc])  # the same path, only slower
+    T = x[nlp.iT]
+    # near the least feasible T: slightly faster is outside the limits
+    slightly_faster = x.copy()
+    slightly_faster[nlp.iT] = 0.3 + (T - 0.3) / (1 + ritz.SLOW_MARGIN) * 0.97
+    assert np.any(nlp.evaluate(slightly_faster, 0).g <= 0)
+    # an interior start is kept, and so is one no replay brings within the limits (a position
+    # range between the two workstations, which every path leaves): phase 1 decides that one
+    assert ritz.slowed_start(nlp, x) is x
+    b = a_prime.spec.boundary
+    lo, hi = np.full((4, 2), -np.inf), np.full((4, 2), np.inf)
+    lo[0, 1], hi[0, 1] = sorted([b.q0[1], b.qT[1]])
+    lo[0, 1] += 0.1 * (hi[0, 1] - lo[0, 1])
+    hi[3], lo[3] = bound, -bound
+    stuck = replace(spec, bounds=Bounds(lo, hi))
+    nlp2 = ritz.CompiledNLP(stuck, a_prime.dynamics, ritz.constraint_nodes(stuck), None)
+    x2 = nlp2.start(np.zeros((2, 8)), 0.3)
+    assert ritz.slowed_start(nlp2, x2) is x2

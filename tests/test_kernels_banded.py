@@ -65,8 +65,18 @@ def _bounds(spec, dyn, c, T):
 
 
 @pytest.mark.parametrize(("terms", "base", "m"), CASES)
-@pytest.mark.parametrize("objective", ["effort", "energy", "peak"])
-@pytest.mark.parametrize("free_T", [False, True])
+@pytest.mark.parametrize(
+    ("objective", "free_T"),
+    [
+        ("effort", False),
+        ("effort", True),
+        ("energy", False),
+        ("energy", True),
+        ("peak", False),
+        ("peak", True),
+        ("time", True),
+    ],
+)
 @pytest.mark.parametrize("bounded", [False, True])
 def test_compiled_barrier_function_equals_the_reference(cd, terms, base, m, objective, free_T, bounded):
     spec = replace(
@@ -159,6 +169,27 @@ def test_border_of_T_and_the_epigraph_variable_is_solved_as_the_reference(cd, r)
     g, H = fast.problem.system(x, r)
     step = sumt._newton_direction(H, g)
     assert np.max(np.abs(fast.problem.newton_direction(x, r) - step)) < 1e-7 * np.max(np.abs(step))
+
+
+def test_an_indefinite_least_time_system_takes_the_references_modified_step(six):
+    # f = T: the Hessian is the barrier's and the torques' curvature, indefinite off the optimum;
+    # the compiled stage's eigen-decomposition (tridiagonal QL) gives sumt's modified step
+    spec = replace(six.spec, terms="bspline", n_terms=12, objective="time", free_T=True)
+    c = np.random.default_rng(11).normal(size=(6, 12)) * 0.05
+    s = ritz.constraint_nodes(spec)
+    z = spec.expansion().evaluate(c, 1.4, s * 1.4)
+    tau = np.abs(six.dynamics.torque(z[0], z[1], z[2]))
+    lo, hi = np.full((4, 6), -np.inf), np.full((4, 6), np.inf)
+    hi[3] = 1.05 * np.max(tau, axis=1)
+    lo[3] = -hi[3]
+    spec = replace(spec, bounds=Bounds(lo, hi))
+    fast = ritz.CompiledNLP(spec, six.dynamics, s, None)
+    x = fast.start(c, 1.4)
+    g, H = fast.problem.system(x, 1e-4)
+    lam = np.linalg.eigvalsh(H)
+    assert lam.min() < -1e-8 * lam.max() and H.shape == (73, 73)
+    step = sumt._newton_direction(H, g)
+    assert np.max(np.abs(fast.problem.newton_direction(x, 1e-4) - step)) < 1e-7 * np.max(np.abs(step))
 
 
 def test_element_quadrature_converges_where_one_global_rule_does_not(cd):

@@ -109,12 +109,13 @@ static int loop2(long N, const double* Z, const double* LAM, double* S) {{
      effort: T W sum tau_i^2;   energy: T W sum tau_i qd_i,
    and, at constraint nodes (cn[k] = 1), the barrier of
      peak: zeta - tau_i > 0, zeta + tau_i > 0 (the objective is zeta);
+   the least time's objective is T itself (free T), no node's term;
      bounds: hi[kind][i] - y > 0, y - lo[kind][i] > 0 for y = q_i, qd_i, qdd_i, tau_i (kind 0..3)
    and the time bounds T - T_min > 0, T_max - T > 0 when T is free.
    ============================================================================================ */
 #include <string.h>
 
-enum {{ PP_NONE = 0, PP_EFFORT = 1, PP_ENERGY = 2, PP_PEAK = 3 }};
+enum {{ PP_NONE = 0, PP_EFFORT = 1, PP_ENERGY = 2, PP_PEAK = 3, PP_TIME = 4 }};
 
 typedef struct {{
   long N, m, w, P;
@@ -510,6 +511,11 @@ static int pp_assemble(const pp_problem* P, pp_work* wk, const double* x, double
     }}
   }}
   /* the terms that belong to no node */
+  if (P->objective == PP_TIME && iT >= 0) {{  /* the least time: f = T */
+    fsum += T;
+    Psum += T;
+    if (order >= 2) wk->grad[nc + iT] += 1.0;
+  }}
   if (iZ >= 0) {{
     fsum += zeta;
     Psum += zeta;
@@ -586,47 +592,139 @@ static void pp_rebuild_gn(pp_work* wk) {{
   wk->is_gn = 1;
 }}
 
-/* eigenvalues and eigenvectors of the symmetric n x n matrix A (destroyed) by cyclic Jacobi
-   rotations: A = V diag(lam) V^T, V row-major with eigenvectors as columns */
-static int pp_jacobi(double* A, long n, double* lam, double* V) {{
-  for (long i = 0; i < n; ++i)
-    for (long j = 0; j < n; ++j) V[i * n + j] = i == j;
-  for (int sweep = 0; sweep < 60; ++sweep) {{
-    double off = 0.0, total = 0.0;
-    for (long i = 0; i < n; ++i)
-      for (long j = 0; j < n; ++j) {{
-        total += A[i * n + j] * A[i * n + j];
-        if (i != j) off += A[i * n + j] * A[i * n + j];
+/* eigenvalues and eigenvectors of the symmetric n x n matrix A (destroyed: scratch) by
+   Householder reduction to tridiagonal form and the implicit QL method (EISPACK's tred2 and
+   tql2, as in JAMA): A = V diag(lam) V^T, V row-major with eigenvectors as columns; 1 if the
+   QL iteration does not converge. About 9 n^3 flops: a few times faster than Jacobi sweeps. */
+static int pp_symmetric_eigen(double* A, long n, double* lam, double* V) {{
+  double* d = lam;
+  double* e = A;  /* scratch: the subdiagonal */
+  for (long a = 0; a < n * n; ++a) V[a] = A[a];
+#define VV(i, j) V[(i) * n + (j)]
+  for (long j = 0; j < n; ++j) d[j] = VV(n - 1, j);
+  for (long i = n - 1; i > 0; --i) {{
+    double scale = 0.0, h = 0.0;
+    for (long k = 0; k < i; ++k) scale += fabs(d[k]);
+    if (scale == 0.0) {{
+      e[i] = d[i - 1];
+      for (long j = 0; j < i; ++j) {{
+        d[j] = VV(i - 1, j);
+        VV(i, j) = 0.0;
+        VV(j, i) = 0.0;
       }}
-    if (off <= 1e-28 * total) {{
-      for (long i = 0; i < n; ++i) lam[i] = A[i * n + i];
-      return 0;
+    }} else {{
+      for (long k = 0; k < i; ++k) {{
+        d[k] /= scale;
+        h += d[k] * d[k];
+      }}
+      double f = d[i - 1];
+      double g = sqrt(h);
+      if (f > 0) g = -g;
+      e[i] = scale * g;
+      h -= f * g;
+      d[i - 1] = f - g;
+      for (long j = 0; j < i; ++j) e[j] = 0.0;
+      for (long j = 0; j < i; ++j) {{
+        f = d[j];
+        VV(j, i) = f;
+        g = e[j] + VV(j, j) * f;
+        for (long k = j + 1; k <= i - 1; ++k) {{
+          g += VV(k, j) * d[k];
+          e[k] += VV(k, j) * f;
+        }}
+        e[j] = g;
+      }}
+      f = 0.0;
+      for (long j = 0; j < i; ++j) {{
+        e[j] /= h;
+        f += e[j] * d[j];
+      }}
+      double hh = f / (h + h);
+      for (long j = 0; j < i; ++j) e[j] -= hh * d[j];
+      for (long j = 0; j < i; ++j) {{
+        f = d[j];
+        g = e[j];
+        for (long k = j; k <= i - 1; ++k) VV(k, j) -= (f * e[k] + g * d[k]);
+        d[j] = VV(i - 1, j);
+        VV(i, j) = 0.0;
+      }}
     }}
-    for (long p = 0; p < n; ++p)
-      for (long q = p + 1; q < n; ++q) {{
-        double apq = A[p * n + q];
-        if (apq == 0.0) continue;
-        double theta = (A[q * n + q] - A[p * n + p]) / (2.0 * apq);
-        double t = (theta >= 0 ? 1.0 : -1.0) / (fabs(theta) + sqrt(theta * theta + 1.0));
-        double cs = 1.0 / sqrt(t * t + 1.0), sn = t * cs;
-        for (long k = 0; k < n; ++k) {{
-          double akp = A[k * n + p], akq = A[k * n + q];
-          A[k * n + p] = cs * akp - sn * akq;
-          A[k * n + q] = sn * akp + cs * akq;
-        }}
-        for (long k = 0; k < n; ++k) {{
-          double apk = A[p * n + k], aqk = A[q * n + k];
-          A[p * n + k] = cs * apk - sn * aqk;
-          A[q * n + k] = sn * apk + cs * aqk;
-        }}
-        for (long k = 0; k < n; ++k) {{
-          double vkp = V[k * n + p], vkq = V[k * n + q];
-          V[k * n + p] = cs * vkp - sn * vkq;
-          V[k * n + q] = sn * vkp + cs * vkq;
-        }}
-      }}
+    d[i] = h;
   }}
-  return 1;
+  for (long i = 0; i < n - 1; ++i) {{
+    VV(n - 1, i) = VV(i, i);
+    VV(i, i) = 1.0;
+    double h = d[i + 1];
+    if (h != 0.0) {{
+      for (long k = 0; k <= i; ++k) d[k] = VV(k, i + 1) / h;
+      for (long j = 0; j <= i; ++j) {{
+        double g = 0.0;
+        for (long k = 0; k <= i; ++k) g += VV(k, i + 1) * VV(k, j);
+        for (long k = 0; k <= i; ++k) VV(k, j) -= g * d[k];
+      }}
+    }}
+    for (long k = 0; k <= i; ++k) VV(k, i + 1) = 0.0;
+  }}
+  for (long j = 0; j < n; ++j) {{
+    d[j] = VV(n - 1, j);
+    VV(n - 1, j) = 0.0;
+  }}
+  VV(n - 1, n - 1) = 1.0;
+  e[0] = 0.0;
+  /* tql2 */
+  for (long i = 1; i < n; ++i) e[i - 1] = e[i];
+  e[n - 1] = 0.0;
+  double f = 0.0, tst1 = 0.0, eps = 2.220446049250313e-16;
+  for (long l = 0; l < n; ++l) {{
+    double t = fabs(d[l]) + fabs(e[l]);
+    if (t > tst1) tst1 = t;
+    long m = l;
+    while (m < n - 1 && !(fabs(e[m]) <= eps * tst1)) ++m;
+    if (m > l) {{
+      int iter = 0;
+      do {{
+        if (++iter > 60) return 1;
+        double g = d[l];
+        double p = (d[l + 1] - g) / (2.0 * e[l]);
+        double r = hypot(p, 1.0);
+        if (p < 0) r = -r;
+        d[l] = e[l] / (p + r);
+        d[l + 1] = e[l] * (p + r);
+        double dl1 = d[l + 1];
+        double h = g - d[l];
+        for (long i = l + 2; i < n; ++i) d[i] -= h;
+        f += h;
+        p = d[m];
+        double c = 1.0, c2 = 1.0, c3 = 1.0, el1 = e[l + 1], s = 0.0, s2 = 0.0;
+        for (long i = m - 1; i >= l; --i) {{
+          c3 = c2;
+          c2 = c;
+          s2 = s;
+          g = c * e[i];
+          h = c * p;
+          r = hypot(p, e[i]);
+          e[i + 1] = s * r;
+          s = e[i] / r;
+          c = p / r;
+          p = c * d[i] - s * g;
+          d[i + 1] = h + s * (c * g + s * d[i]);
+          for (long k = 0; k < n; ++k) {{
+            h = VV(k, i + 1);
+            VV(k, i + 1) = s * VV(k, i) + c * h;
+            VV(k, i) = c * VV(k, i) - s * h;
+          }}
+        }}
+        p = -s * s2 * c3 * el1 * e[l] / dl1;
+        e[l] = s * p;
+        d[l] = c * p;
+      }} while (fabs(e[l]) > eps * tst1);
+    }}
+    d[l] += f;
+    e[l] = 0.0;
+  }}
+#undef VV
+  for (long i = 0; i < n; ++i) if (!isfinite(d[i])) return 1;
+  return 0;
 }}
 
 /* Problems up to this size whose Hessian is not positive definite take the reference's
@@ -649,7 +747,7 @@ static int pp_direction_eigen(pp_work* wk) {{
     for (long e = 0; e < ne; ++e) A[a * nx + nc + e] = A[(nc + e) * nx + a] = wk->Hce0[a * 2 + e];
   for (long e = 0; e < ne; ++e)
     for (long f = 0; f < ne; ++f) A[(nc + e) * nx + nc + f] = wk->Hee[e * 2 + f];
-  if (pp_jacobi(A, nx, lam, V)) goto out;
+  if (pp_symmetric_eigen(A, nx, lam, V)) goto out;
   double big = 1.0;
   for (long i = 0; i < nx; ++i) if (fabs(lam[i]) > big) big = fabs(lam[i]);
   double floor_ = 1e-10 * big;
@@ -673,7 +771,7 @@ out:
    band and of the border's Schur complement; where H is not positive definite, the eigenvalue
    modification (small problems) or H + delta I for the smallest delta in 1e-10 s, 1e-8 s, ...
    (s the largest diagonal) that is */
-static int pp_direction(pp_work* wk) {{
+static int pp_direction(pp_work* wk, int shift) {{
   long nc = wk->nc, ne = wk->ne, ldb = wk->ldb, kd = wk->kd;
   double scale = 1.0;
   for (long a = 0; a < nc; ++a) if (wk->band0[a * ldb + kd] > scale) scale = wk->band0[a * ldb + kd];
@@ -690,7 +788,7 @@ static int pp_direction(pp_work* wk) {{
     pp_rebuild_gn(wk);  /* band0 := the Gauss-Newton matrix, for the attempts below */
   }}
   for (int attempt = 0; attempt < 14; ++attempt, delta = delta == 0.0 ? 1e-10 * scale : delta * 100.0) {{
-    if (attempt == 1 && wk->nx <= PP_EIGEN_MAX && pp_direction_eigen(wk) == 0) return 0;
+    if (attempt == 1 && !shift && wk->nx <= PP_EIGEN_MAX && pp_direction_eigen(wk) == 0) return 0;
     memcpy(wk->band, wk->band0, sizeof(double) * nc * ldb);
     for (long a = 0; a < nc; ++a) wk->band[a * ldb + kd] += delta;
     if (nc && pp_band_cholesky(wk->band, nc, kd)) continue;
@@ -749,10 +847,11 @@ static void pp_to_python(const pp_problem* P, const pp_work* wk, const double* i
   for (long e = 0; e < wk->ne; ++e) out[wk->nc + e] = in[wk->nc + e];
 }}
 
-/* the largest step along d (Python layout) that keeps every linearised constraint positive */
+/* the fraction (0.995) of the largest step along d (Python layout) that keeps every linearised
+   constraint positive (inf: none shrinks) */
 static double pp_boundary_step(const pp_problem* P, const pp_work* wk, const double* x, const double* d) {{
   long N = P->N, w = P->w, m = P->m, nc = wk->nc, iT = wk->iT, iZ = wk->iZ;
-  double alpha = 1.0;
+  double alpha = INFINITY;
   double dT = iT >= 0 ? d[nc + iT] : 0.0, dzeta = iZ >= 0 ? d[nc + iZ] : 0.0;
   double zeta = iZ >= 0 ? x[nc + iZ] : 0.0;
 #define SHRINK(gv, rate)                                                   \
@@ -798,7 +897,7 @@ static double pp_boundary_step(const pp_problem* P, const pp_work* wk, const dou
     if (isfinite(P->T_max)) SHRINK(P->T_max - T, -dT);
   }}
 #undef SHRINK
-  return alpha < 1.0 ? alpha : 1.0;
+  return alpha;
 }}
 
 int pp_sizes(const pp_problem* P, long* out) {{
@@ -855,7 +954,7 @@ int pp_newton(const pp_problem* P, const double* x, double r, double* d) {{
   if (pp_alloc(P, &wk)) return 5;
   double f, pen;
   int code = pp_assemble(P, &wk, x, r, 2, &f, &pen, NULL);
-  if (code == 0) code = pp_direction(&wk) ? 4 : 0;
+  if (code == 0) code = pp_direction(&wk, 0) ? 4 : 0;
   if (code == 0) pp_to_python(P, &wk, wk.dx, d);
   pp_free(&wk);
   return code;
@@ -864,10 +963,12 @@ int pp_newton(const pp_problem* P, const double* x, double r, double* d) {{
 /* One SUMT stage: minimise P(., r) from the interior point x (overwritten with the minimiser)
    by modified Newton steps with the fraction-to-the-boundary rule and Armijo backtracking, as
    pipeline.solvers.sumt._minimise_penalty. Stops when the Newton decrement -grad.d is at most
-   2 tol (1 + |P|). Returns 0 converged, 1 iteration limit, 2 no descent found, 3 not finite,
-   5 out of memory. */
-int pp_minimize(const pp_problem* P, double* x, double r, long max_iter, double tol, double* f_out, double* P_out,
-                long* iterations) {{
+   2 tol (1 + |P|). With shift (a retry of a failed stage), the reference's shifted Hessian
+   instead of the eigenvalue modification, and a full step doubled while P keeps falling (up to
+   the fraction to the boundary), as the reference's _extend. Returns 0 converged, 1 iteration
+   limit, 2 no descent found, 3 not finite, 5 out of memory. */
+int pp_minimize(const pp_problem* P, double* x, double r, long max_iter, double tol, long shift, double* f_out,
+                double* P_out, long* iterations) {{
   pp_work wk;
   if (pp_alloc(P, &wk)) return 5;
   long nx = wk.nx;
@@ -876,11 +977,12 @@ int pp_minimize(const pp_problem* P, double* x, double r, long max_iter, double 
   double f = 0.0, P0 = 0.0, Pn = 0.0, fn = 0.0;
   double* d = malloc(sizeof(double) * (nx + 1));
   double* xt = malloc(sizeof(double) * (nx + 1));
-  if (!d || !xt) {{ status = 5; goto done; }}
+  double* xe = malloc(sizeof(double) * (nx + 1));
+  if (!d || !xt || !xe) {{ status = 5; goto done; }}
   if (pp_assemble(P, &wk, x, r, 2, &f, &P0, NULL) || !isfinite(P0)) {{ status = 3; it = 0; goto done; }}
   for (it = 1; it <= max_iter; ++it) {{
     double slope = 0.0, gg = 0.0;
-    if (pp_direction(&wk) == 0) {{
+    if (pp_direction(&wk, shift) == 0) {{
       pp_to_python(P, &wk, wk.dx, d);
     }} else {{
       for (long a = 0; a < nx; ++a) d[a] = 0.0;
@@ -892,7 +994,8 @@ int pp_minimize(const pp_problem* P, double* x, double r, long max_iter, double 
       slope = -gg;
     }}
     if (-slope <= 2.0 * tol * (1.0 + fabs(P0))) {{ status = 0; it -= 1; goto done; }}
-    double alpha = pp_boundary_step(P, &wk, x, d);
+    double alpha_max = pp_boundary_step(P, &wk, x, d);
+    double alpha = alpha_max < 1.0 ? alpha_max : 1.0;
     for (;;) {{
       for (long a = 0; a < nx; ++a) xt[a] = x[a] + alpha * d[a];
       int code = pp_assemble(P, &wk, xt, r, 0, &fn, &Pn, NULL);
@@ -902,6 +1005,17 @@ int pp_minimize(const pp_problem* P, double* x, double r, long max_iter, double 
       if (alpha < 1e-14) {{
         status = (-slope <= 1e-8 * (1.0 + fabs(P0))) ? 0 : 2;
         goto done;
+      }}
+    }}
+    if (shift && alpha == 1.0) {{  /* along negative curvature the shifted step is a cautious one */
+      double a2 = 1.0, fe = 0.0, Pe = 0.0;
+      for (int e = 0; e < 20; ++e) {{
+        a2 *= 2.0;
+        if (a2 > alpha_max) break;
+        for (long a = 0; a < nx; ++a) xe[a] = x[a] + a2 * d[a];
+        if (pp_assemble(P, &wk, xe, r, 0, &fe, &Pe, NULL) != 0 || !(Pe < Pn)) break;
+        memcpy(xt, xe, sizeof(double) * nx);
+        Pn = Pe;
       }}
     }}
     double dmax = 0.0, xmax = 0.0;
@@ -921,7 +1035,7 @@ done:
   *iterations = it;
   *f_out = f;
   *P_out = P0;
-  free(d); free(xt);
+  free(d); free(xt); free(xe);
   pp_free(&wk);
   return status;
 }}
@@ -1102,7 +1216,7 @@ class Kernels:
         lib.pp_sizes.argtypes = [V, V]
         lib.pp_eval.argtypes = [V, V, D, V, V, V]
         lib.pp_system.argtypes = [V, V, D, V, V]
-        lib.pp_minimize.argtypes = [V, V, D, L, D, V, V, V]
+        lib.pp_minimize.argtypes = [V, V, D, L, D, L, V, V, V]
         lib.pp_newton.argtypes = [V, V, D, V]
         return lib
 
@@ -1217,7 +1331,7 @@ class _Problem(ctypes.Structure):
     ]
 
 
-OBJECTIVE_CODES = {"none": 0, "effort": 1, "energy": 2, "peak": 3}
+OBJECTIVE_CODES = {"none": 0, "effort": 1, "energy": 2, "peak": 3, "time": 4}
 # the compiled stage's return codes: 0 converged, 1 iteration limit, 2 no descent step, 3 not
 # finite (or a kernel failed), 5 out of memory; pp_eval: 1 a constraint is violated
 
@@ -1299,7 +1413,7 @@ class RitzProblem:
     ``base_powers`` (P,) and ``base_coef`` (P, n); ``weights`` (N,) normalised quadrature
     weights (zeros where a node carries constraints only); ``constrained`` (N,) bool, where the
     peak epigraph and the bounds apply; ``lower``/``upper`` (4, n) bounds on q, qd, qdd, tau
-    (+-inf: none); ``objective`` ("effort", "energy", "peak", "none"); ``free_T``, ``T``
+    (+-inf: none); ``objective`` ("effort", "energy", "peak", "time" with free T, "none"); ``free_T``, ``T``
     (fixed, or unused), ``T_min``, ``T_max`` (None: none); ``exact`` (effort: 1 the torques'
     curvature enters the Hessian, 0 Gauss-Newton, 2 exact where positive definite and
     Gauss-Newton where not, for fixed T).
@@ -1407,12 +1521,21 @@ class RitzProblem:
         return d
 
     def minimize(
-        self, x0: np.ndarray, r: float, max_iter: int, tol: float
+        self, x0: np.ndarray, r: float, max_iter: int, tol: float, shift: bool = False
     ) -> tuple[np.ndarray, float, float, int, int]:
-        """One stage: (x, f, P, iterations, code) minimising P(., r) from the interior x0."""
+        """One stage: (x, f, P, iterations, code) minimising P(., r) from the interior x0 (``shift``:
+        the shifted Hessian and extended steps of a retried stage, as sumt's)."""
         x = self._x(x0).copy()
         out, its = self._out, self._its
         code = self._lib.pp_minimize(
-            self._ref, x.ctypes.data, r, max_iter, tol, out.ctypes.data, out.ctypes.data + 8, its.ctypes.data
+            self._ref,
+            x.ctypes.data,
+            r,
+            max_iter,
+            tol,
+            int(shift),
+            out.ctypes.data,
+            out.ctypes.data + 8,
+            its.ctypes.data,
         )
         return x, float(out[0]), float(out[1]), int(its[0]), code

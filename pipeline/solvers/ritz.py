@@ -762,8 +762,8 @@ _COMPILED_STATUS = {
 
 
 # objectives whose stages run on the Python path only: abs (its slack variables), and the
-# least time and the drives' electrical energy (beyond the thesis; not in the compiled stage yet)
-PYTHON_OBJECTIVES = ("abs", "time", "electrical-energy")
+# drives' electrical energy (beyond the thesis; not in the compiled stage yet)
+PYTHON_OBJECTIVES = ("abs", "electrical-energy")
 
 
 def compiled_available(spec: ProgramSpec, dyn: Dynamics) -> bool:
@@ -842,9 +842,10 @@ class CompiledNLP(MotionNLP):
             f = math.nan
         return sumt.Evaluation(f=f, g=g, h=np.zeros(0))
 
-    def minimize_penalty(self, x: np.ndarray, r: float, opts: sumt.Options):
-        """One SUMT stage in compiled code: (x, evaluation at x, iterations, status)."""
-        x, _f, _P, its, code = self.problem.minimize(x, r, opts.max_newton, opts.newton_tol)
+    def minimize_penalty(self, x: np.ndarray, r: float, opts: sumt.Options, shift: bool = False):
+        """One SUMT stage in compiled code: (x, evaluation at x, iterations, status); ``shift``: a
+        retried stage's modification (sumt._newton_direction)."""
+        x, _f, _P, its, code = self.problem.minimize(x, r, opts.max_newton, opts.newton_tol, shift)
         return x, self.evaluate(x, 0), its, _COMPILED_STATUS.get(code, SolveStatus.NOT_FINITE)
 
 
@@ -853,11 +854,90 @@ class CompiledNLP(MotionNLP):
 # ---------------------------------------------------------------------------------------------
 
 
-def _minimize(nlp: MotionNLP, x0: np.ndarray, options: sumt.Options | None) -> sumt.Result:
-    """SUMT on the NLP; with no constraint (objective 1 or 4 at fixed T, no bounds) SUMT is one
-    unconstrained Newton minimisation, which the compiled path runs directly."""
+SLOW_DOUBLINGS = 10  # a start outside the limits is slowed down at most 2^10 times
+SLOW_BISECTIONS = 8  # then brought back towards the limits (in log T) this many times
+SLOW_MARGIN = 0.05  # and started this share of the slowing down above the least feasible T found
+
+
+def slowed_start(nlp: MotionNLP, x0: np.ndarray) -> np.ndarray:
+    """A start within the limits for a free-T problem: the start motion slowed down.
+
+    Stretching T at fixed weights replays the same path slower, so velocities fall as 1/T,
+    accelerations and the inertial torques as 1/T^2, towards the static torques: where those are
+    within the limits, a slow enough replay is too. T is doubled until every constraint holds,
+    then bisected (in log T) back towards the limits and the start taken :data:`SLOW_MARGIN` of
+    the slowing down above the least feasible T found: near the limits, where the least time's
+    optimum is, and for a start that was nearly feasible (an exchange round's) nearly unmoved. SUMT's phase 1
+    (an auxiliary problem of a Newton solve each stage, on the Python path) is needed only where
+    no slower replay is within the limits; ``x0`` is returned unchanged then, or when it is
+    already interior, or when T is fixed or the problem has epigraph variables."""
+    if nlp.iT is None or nlp.n_extra or not nlp.bounds:
+        return x0
+
+    def feasible(T: float) -> bool:
+        x = x0.copy()
+        x[nlp.iT] = T
+        ev = nlp.evaluate(x, 0)
+        return bool(ev.g.size and np.all(ev.g > 0)) and math.isfinite(ev.f)
+
+    T0 = float(x0[nlp.iT])
+    if not T0 > 0 or feasible(T0):
+        return x0
+    longest = nlp.spec.T_max if nlp.spec.T_max is not None else math.inf
+    lo, hi = T0, None
+    for _ in range(SLOW_DOUBLINGS):
+        slower = 2.0 * lo
+        if slower >= longest:
+            break
+        if feasible(slower):
+            hi = slower
+            break
+        lo = slower
+    if hi is None:
+        return x0
+    for _ in range(SLOW_BISECTIONS):
+        mid = math.sqrt(lo * hi)
+        if feasible(mid):
+            hi = mid
+        else:
+            lo = mid
+    start = hi + SLOW_MARGIN * (hi - T0)
+    x = x0.copy()
+    x[nlp.iT] = start if start < longest and feasible(start) else hi
+    return x
+
+
+WARM_GAP = 1e-5  # a warm re-solve's first barrier stage: its duality-gap bound relative to |f|
+
+
+def _warm(options: sumt.Options | None, previous: sumt.Result | None, nlp: MotionNLP, x0: np.ndarray):
+    """The options of a re-solve (a finer rule, or nodes where a bound was exceeded) started from
+    the previous optimum, when that start is interior: it is nearly optimal again, so the barrier
+    starts where its gap bound ``m r`` is :data:`WARM_GAP` of the value instead of 1 % (the cold
+    rule), skipping the stages that would pull it back towards the centre first. A start phase 1
+    must move is not near the barrier's trajectory (from it, small r jams: the 2R effort within
+    a torque limit took 1086 Newton steps without converging, against 163 cold), nor is one
+    after a user's r0, an unconverged previous solve, or a problem without inequalities."""
+    opts = options or sumt.Options()
+    m = nlp._n_constraints()
+    if previous is None or opts.r0 is not None or not previous.converged or m == 0:
+        return options
+    g = nlp.evaluate(x0, 0).g
+    if not np.all(g > 0):
+        return options
+    return replace(opts, r0=WARM_GAP * (1.0 + abs(float(previous.f))) / m)
+
+
+def _minimize(
+    nlp: MotionNLP, x0: np.ndarray, options: sumt.Options | None, previous: sumt.Result | None = None
+) -> sumt.Result:
+    """SUMT on the NLP (a free-T start outside the limits slowed down first: :func:`slowed_start`;
+    a re-solve from the ``previous`` optimum warm: :func:`_warm`); with no constraint (objective 1
+    or 4 at fixed T, no bounds) SUMT is one unconstrained Newton minimisation, which the
+    compiled path runs directly."""
     if not (isinstance(nlp, CompiledNLP) and nlp.problem.ng == 0 and nlp.n_extra == 0):
-        return sumt.minimize(nlp, x0, options)
+        x0 = slowed_start(nlp, x0)
+        return sumt.minimize(nlp, x0, _warm(options, previous, nlp, x0))
     opts = options or sumt.Options()
     t0 = time.perf_counter()
     x, f, _P, its, code = nlp.problem.minimize(x0, 1.0, opts.max_newton, opts.newton_tol)
@@ -1118,7 +1198,7 @@ def _solve(spec, dyn, c0, T0, options, engine, t_start) -> ProgramResult:
             rule = _integral_rule(run_spec, size)
             extra_nodes = np.unique(np.concatenate([extra_nodes, new / T]))
             nlp = build(rule, extra_nodes)
-            res = _minimize(nlp, nlp.start(c, T), options)
+            res = _minimize(nlp, nlp.start(c, T), options, previous=res)
             iterations += res.newton_iterations
             outer += res.outer_iterations
         rule_name = rule.name

@@ -33,7 +33,7 @@ for ``order >= 1``, the derivatives, and for ``order == 2`` a function returning
 the Lagrangian-like sum ``sigma * f + sum mu_g g + sum mu_h h``. :class:`FunctionNLP` builds one
 from plain Python functions, with finite-difference derivatives where none are given.
 
-An NLP may also solve step 3 itself: a method ``minimize_penalty(x, r, options)`` returning
+An NLP may also solve step 3 itself: a method ``minimize_penalty(x, r, options, shift)`` returning
 ``(x, evaluation at x (order 0), Newton iterations, status)`` replaces the Newton loop here
 (:func:`_minimise_penalty`, which is its specification), for example with compiled code that
 keeps the problem's structure; the outer loop (r sequence, extrapolation, stopping rule, phase
@@ -316,8 +316,8 @@ def minimize(nlp: NLP, x0: Sequence[float] | np.ndarray, options: Options | None
     compiled = getattr(nlp, "minimize_penalty", None)
 
     def inner(x: np.ndarray, r: float, o: Options, shift: bool) -> tuple[np.ndarray, Evaluation, int, Status]:
-        if compiled is not None:  # the compiled stage has its own modification
-            return compiled(x, r, o)
+        if compiled is not None:  # the compiled stage, with the same two modifications
+            return compiled(x, r, o, shift)
         return _minimise_penalty(nlp, x, r, o, shift=shift)
 
     ev = nlp.evaluate(x, 0)
