@@ -11,7 +11,7 @@ from conftest import ROOT, TASKS
 from pipeline.cli import main
 from pipeline.errors import InputError
 from pipeline.experiment import prepare
-from pipeline.problem.spec import AUTO_TERMS_RTOL, DEFAULT_TERMS, ProgramSpec
+from pipeline.problem.spec import AUTO_TERMS_RTOL, DEFAULT_TERMS, Bounds, ProgramSpec
 from pipeline.ritz.expansion import FAMILIES
 from pipeline.solvers import ritz
 
@@ -133,3 +133,48 @@ def test_warm_start_carries_the_motion_to_more_terms(a_prime):
     c2 = fam.refined(r.weights, 17)
     v = ritz.objective_value(replace(spec, n_terms=17), a_prime.dynamics, c2, r.T)
     assert v == pytest.approx(r.objective_value, rel=1e-9)
+
+
+def _torque_limited(exp, bound):
+    from pipeline.problem.limits import apply_overrides
+
+    lim = apply_overrides(
+        exp.limits, {"torque": {j: (-b, b) for j, b in zip(exp.robot.joint_names, bound, strict=True)}}
+    )
+    return lim.bounds()
+
+
+def test_automatic_terms_go_past_a_count_that_cannot_meet_the_limits(a_prime, monkeypatch):
+    # torques at 0.72 of the 9-term optimum's peaks: 9 B-spline terms cannot meet them (phase 1's
+    # least violation 0.16 N m), 17 and 33 can; the count goes on instead of stopping at 9
+    monkeypatch.setattr(ritz, "AUTO_TERMS_MAX", 33)
+    spec = replace(a_prime.spec, terms="bspline", base="cubic", n_terms=9)
+    bound = 0.72 * np.asarray(ritz.solve(spec, a_prime.dynamics).peak_torque)
+    res = ritz.solve(
+        replace(spec, n_terms="auto", terms_rtol=0.05, bounds=_torque_limited(a_prime, bound)), a_prime.dynamics
+    )
+    history = res.extra["terms_history"]
+    assert [h["status"] for h in history] == ["infeasible", "converged", "converged"]
+    assert history[0]["least_violation"] > 0.01
+    assert res.converged and res.spec.n_terms == 33
+    # the estimate comes from the counts that met the limits only
+    assert res.extra["terms_error_estimate"] == pytest.approx(
+        abs(history[2]["objective_value"] - history[1]["objective_value"]) / history[2]["objective_value"]
+    )
+    t = np.linspace(0.0, res.T, 20001)
+    assert np.all(np.max(np.abs(res.torques(t)), axis=1) <= bound * (1 + 2 * ritz.BOUND_EXCHANGE_RTOL))
+
+
+def test_automatic_terms_stop_early_where_no_motion_meets_the_limits(a_prime):
+    # joint 2's position range starts 0.1 rad past its first workstation: no motion of any count
+    # meets it, the least violation does not fall, and the count stops after two, infeasible
+    q0 = a_prime.spec.boundary.q0
+    lo, hi = np.full((4, 2), -np.inf), np.full((4, 2), np.inf)
+    lo[0, 1] = q0[1] + 0.1
+    spec = replace(a_prime.spec, terms="bspline", base="cubic", n_terms="auto", bounds=Bounds(lo, hi))
+    res = ritz.solve(spec, a_prime.dynamics)
+    history = res.extra["terms_history"]
+    assert res.status.value == "infeasible" and len(history) == 2
+    v = [h["least_violation"] for h in history]
+    assert v[0] == pytest.approx(0.1, rel=0.05) and v[1] > ritz.VIOLATION_SHRINK * v[0]
+    assert "did not converge" in res.message and "least violation" in res.message

@@ -54,6 +54,7 @@ def test_phase_one_reports_the_least_violation_and_stays_finite():
     assert np.all(np.abs(res.x) < 10.0)
     assert res.x[0] == pytest.approx(0.75, abs=0.01)
     assert "least violation" in res.message and res.newton_iterations < 100
+    assert res.least_violation == pytest.approx(0.25, abs=0.01)
 
 
 def test_phase_one_moves_a_nearly_feasible_start_little():

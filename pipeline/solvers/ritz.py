@@ -1110,6 +1110,8 @@ def _solve(spec, dyn, c0, T0, options, engine, t_start) -> ProgramResult:
         iterations, outer = res.newton_iterations, res.outer_iterations
         check = SolveStatus.EXCHANGE_NOT_SETTLED
         for _ in range(PEAK_EXCHANGE_ROUNDS + 1):
+            if res.status is SolveStatus.INFEASIBLE:
+                break  # more nodes only add constraints to a problem phase 1 could not meet
             c, T, extra = nlp.split(res.x)
 
             def abs_torque(t, c=c, T=T):
@@ -1169,6 +1171,8 @@ def _solve(spec, dyn, c0, T0, options, engine, t_start) -> ProgramResult:
         # nodes; where one is exceeded, its times join the constraint nodes.
         check = SolveStatus.QUADRATURE_NOT_SETTLED
         for _ in range(max(RULE_ROUNDS, PEAK_EXCHANGE_ROUNDS) + 1):
+            if res.status is SolveStatus.INFEASIBLE:
+                break  # a finer rule or more nodes only add to a problem phase 1 could not meet
             c, T, _x = nlp.split(res.x)
             if romberg:
                 needed = _romberg_level_at(run_spec, dyn, c, T)
@@ -1212,6 +1216,8 @@ def _solve(spec, dyn, c0, T0, options, engine, t_start) -> ProgramResult:
     else:
         value = float(res.f) if exact_value else objective_value(run_spec, dyn, c, T)
     status = res.status if not res.converged else check
+    if res.status is SolveStatus.INFEASIBLE:  # in the unit of the worst limit (N m, rad, ...)
+        extra_info["least_violation"] = res.least_violation
     final_spec = run_spec if T == run_spec.T else replace(run_spec, T=T)
     return ProgramResult(
         spec=final_spec,
@@ -1250,16 +1256,34 @@ def _solve_auto_terms(
     T_start = T_first
     history: list[dict] = []
     iterations = outer = 0
+    violation = math.inf  # the least violation of the last count whose limits could not be met
     while True:
         r = solve(replace(spec, n_terms=m), dyn, c_start, T_start, options, engine)
         iterations += r.iterations
         outer += r.outer_iterations
         history.append({"n_terms": m, "objective_value": r.objective_value, "status": r.status.value})
         status, message = r.status, r.message
+        if "least_violation" in r.extra:
+            history[-1]["least_violation"] = r.extra["least_violation"]
+        m_next = fam.next_terms(m)
+        if _more_terms_may_meet_the_limits(r, violation) and m_next <= AUTO_TERMS_MAX:
+            # the limits are not met in this space, but less badly than with fewer terms: a
+            # finer space may meet them (the 2R task within torque limits at 0.45 s: 32 terms
+            # 0.133 N m short, 64 terms 0.0147, 128 terms within them)
+            violation = r.extra["least_violation"]
+            if log is not None:
+                log(
+                    f"auto terms: {m} per joint cannot meet the limits (least violation {violation:.3g}); "
+                    f"trying {m_next}, {time.perf_counter() - t_start:.1f} s so far"
+                )
+            c_start = fam.refined(r.weights, m_next)
+            T_start = r.T if spec.free_T else T_first
+            m = m_next
+            continue
         if not r.converged:
             message = f"the solve with {m} terms did not converge" + (f" ({r.message})" if r.message else "")
             break
-        values = [h["objective_value"] for h in history]
+        values = [h["objective_value"] for h in history if h["status"] == SolveStatus.CONVERGED.value]
         estimate = _terms_error_estimate(values)
         history[-1]["error_estimate"] = estimate
         if log is not None:
@@ -1270,7 +1294,6 @@ def _solve_auto_terms(
             )
         if estimate is not None and estimate <= spec.terms_rtol:
             break
-        m_next = fam.next_terms(m)
         if m_next > AUTO_TERMS_MAX:
             status = SolveStatus.MAX_ITERATIONS
             message = f"the optimum does not settle to {spec.terms_rtol:g} within {AUTO_TERMS_MAX} terms"
@@ -1295,6 +1318,19 @@ def _solve_auto_terms(
             "terms_history": history,
         },
     )
+
+
+VIOLATION_SHRINK = 0.5  # auto terms go on past counts that cannot meet the limits while this falls so
+
+
+def _more_terms_may_meet_the_limits(r: ProgramResult, previous: float) -> bool:
+    """Whether an automatic term count should grow past ``r``, a solve whose limits phase 1 could
+    not meet: its least violation is positive and at most :data:`VIOLATION_SHRINK` of the last
+    count's (``previous``, inf at the first). A problem no motion solves (a T too short for its
+    limits) keeps a violation that stops falling, so it ends after a few counts, not at the
+    largest."""
+    v = r.extra.get("least_violation", math.nan)
+    return r.status is SolveStatus.INFEASIBLE and 0.0 < v <= VIOLATION_SHRINK * previous
 
 
 TERMS_RATIO_MAX = 0.25  # the changes must shrink this much per doubling to be extrapolated

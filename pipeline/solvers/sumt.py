@@ -117,6 +117,7 @@ class Result:
     x_extrapolated: np.ndarray | None = None
     history: list[Stage] = field(default_factory=list)
     message: str = ""
+    least_violation: float = math.nan  # INFEASIBLE: the least max_j -g_j phase 1 reached
 
     @property
     def converged(self) -> bool:
@@ -356,7 +357,8 @@ def minimize(nlp: NLP, x0: Sequence[float] | np.ndarray, options: Options | None
         x = y[:-1]
         ev = nlp.evaluate(x, 0)
         if np.any(ev.g <= 0):
-            return _result(
+            worst = float(-np.min(ev.g))
+            res = _result(
                 x,
                 ev,
                 Status.INFEASIBLE,
@@ -365,8 +367,10 @@ def minimize(nlp: NLP, x0: Sequence[float] | np.ndarray, options: Options | None
                 t_start,
                 math.nan,
                 history,
-                f"least violation found max_j -g_j = {float(-np.min(ev.g)):.3g} (phase 1)",
+                f"least violation found max_j -g_j = {worst:.3g} (phase 1)",
             )
+            res.least_violation = worst
+            return res
 
     m, p = ev.g.size, ev.h.size
     r = opts.r0 if opts.r0 is not None else _initial_r(ev)
