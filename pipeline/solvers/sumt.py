@@ -79,6 +79,10 @@ class NLP(Protocol):
 Status = SolveStatus
 
 
+# a failed first stage is retried with this much larger r: its r is step 2's rule of thumb, and a
+# larger one smooths the barrier and moves its minimiser towards the analytic centre, within
+# Newton's reach (the 2R least time with 32 terms: 200 steps without converging, then 41)
+FIRST_RETRY_R = 10.0
 STAGE_RETRIES = 4  # a failed SUMT stage is retried (shifted Hessian, the square root of the last reduction)
 
 
@@ -406,6 +410,8 @@ def minimize(nlp: NLP, x0: Sequence[float] | np.ndarray, options: Options | None
                 factor = math.sqrt(factor)
                 r = history[-1].r / factor
                 x = x_prev.copy()
+            else:
+                r *= FIRST_RETRY_R
             continue
         x = x_new
         gap = m * r + 2.0 * float(ev.h @ ev.h) / r
