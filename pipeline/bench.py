@@ -562,8 +562,8 @@ def run_case(case: BenchCase, peers: bool = False, log: Callable[[str], None] | 
 # ---------------------------------------------------------------------------------------------
 
 LIMIT_FRACTION = 0.8  # the torque limit: this fraction of the unconstrained effort optimum's peak
-# finite elements: the bang-bang least time needs many terms; fewer on many joints, whose least
-# time runs on the Python SUMT path (about a minute per 7R solve with 32 terms per joint)
+# finite elements: the bang-bang least time needs many terms; fewer on many joints (their solves
+# within limits take seconds each with 12 terms per joint, and are timed in several rounds)
 LIMITS_FAMILY, LIMITS_TERMS, LIMITS_TERMS_MANY_JOINTS = "bspline", 32, 12
 # the reference within limits: refined from the first meshes, doubling, until its estimated error
 # is at most REFERENCE_MARGIN times the Ritz value's (a far finer reference flatters collocation

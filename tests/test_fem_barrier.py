@@ -149,19 +149,21 @@ def test_infeasible_start_goes_through_phase_1(a_prime):
     assert fast.objective_value == pytest.approx(slow.objective_value, rel=1e-7)
 
 
+LEAST_TIME_TORQUES = np.array([120.0, 60.0])
+
+
+def _least_time(a_prime, T, m):
+    """The 2R least time within LEAST_TIME_TORQUES, from T, with m B-spline terms."""
+    bounds = _limits(2, tau=LEAST_TIME_TORQUES)
+    return replace(
+        a_prime.spec, objective="time", free_T=True, T=T, terms="bspline", base="cubic", n_terms=m, bounds=bounds
+    )
+
+
 def test_least_time_runs_in_compiled_stages_and_equals_the_python_path(a_prime):
     # f = T in the compiled stage: the same least time as the Python stages, within the limits
-    bound = np.array([120.0, 60.0])
-    spec = replace(
-        a_prime.spec,
-        objective="time",
-        free_T=True,
-        T=1.0,
-        terms="bspline",
-        base="cubic",
-        n_terms=12,
-        bounds=_limits(2, tau=bound),
-    )
+    bound = LEAST_TIME_TORQUES
+    spec = _least_time(a_prime, 1.0, 12)
     fast, slow = _both(spec, a_prime.dynamics)
     assert pytest.approx(slow.T, rel=1e-7) == fast.T
     assert fast.objective_value == fast.T
@@ -173,17 +175,8 @@ def test_least_time_runs_in_compiled_stages_and_equals_the_python_path(a_prime):
 
 def test_a_start_outside_the_limits_is_slowed_down_into_them(a_prime):
     # free T: the start replayed slower is within the torque limits, near them (no phase 1)
-    bound = np.array([120.0, 60.0])
-    spec = replace(
-        a_prime.spec,
-        objective="time",
-        free_T=True,
-        T=0.3,
-        terms="bspline",
-        base="cubic",
-        n_terms=8,
-        bounds=_limits(2, tau=bound),
-    )
+    bound = LEAST_TIME_TORQUES
+    spec = _least_time(a_prime, 0.3, 8)
     nlp = ritz.CompiledNLP(spec, a_prime.dynamics, ritz.constraint_nodes(spec), None)
     x0 = nlp.start(np.zeros((2, 8)), 0.3)
     assert np.any(nlp.evaluate(x0, 0).g <= 0)  # the base motion in 0.3 s exceeds a limit

@@ -134,7 +134,7 @@ class ProgramResult:
             "start_T": self.start_T,
             "start_weights": self.start_weights.tolist(),
             "quadrature": s.quadrature,
-            **{k: self.extra[k] for k in ("nodes", "peak_gap", "engine") if k in self.extra},
+            **{k: self.extra[k] for k in ("nodes", "peak_gap", "engine", "least_violation") if k in self.extra},
             "auto_terms": bool(self.extra.get("auto_terms", False)),
             **{k: self.extra[k] for k in ("terms_rtol", "terms_error_estimate", "terms_history") if k in self.extra},
             **({"message": self.message} if self.message else {}),
