@@ -2,7 +2,9 @@
 the search for the smallest sufficient mesh, the interleaved timer, one case end to end on
 small meshes, and the FDDP peer's problem against the Ritz optimum."""
 
+import json
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -170,3 +172,35 @@ def test_peer_weight_follows_the_accuracy():
     assert bench.peer_terminal_weight(1e-6) == pytest.approx(1e10)
     assert bench.peer_terminal_weight(1e-9) == 1e12
     assert np.isfinite(bench.peer_terminal_weight(0.0))
+
+
+def test_bench_measures_the_layout_on_the_2r_task_and_a_six_joint_gallery_arm(monkeypatch, capsys):
+    # the command's plumbing (the rates themselves take minutes): both studies, the gallery's grid
+    # of 16 placements every one of which the PUMA reaches on its task's branch
+    import pipeline.layout.bench as layout_bench
+    from pipeline.cli import bench as bench_cli
+    from pipeline.cli import main
+    from pipeline.layout.evaluate import bind
+    from pipeline.layout.study import Axis, Grid, Study, file_sha256
+
+    calls = []
+
+    def rates(task, grid=layout_bench.DEFAULT_GRID, log=None, **_kw):
+        calls.append((Path(task).name, grid))
+        return {"task": Path(task).name, "placements": 1, "serial": {"placements_per_second": 1.0}, "dask": []}
+
+    monkeypatch.setattr(layout_bench, "layout_rates", rates)
+    monkeypatch.setattr(bench, "run", lambda cases, **_kw: {"cases": []})
+    assert main(["bench", "--task", str(TASKS / "task_a.toml"), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["layout"]["task"] == "task_a.toml" and out["layout_gallery"]["task"] == "task_puma560.toml"
+    assert [c[0] for c in calls] == ["task_a.toml", "task_puma560.toml"]
+    grid = calls[1][1]
+    assert grid == Grid(**{k: Axis(*v) for k, v in bench_cli.LAYOUT_GALLERY_GRID.items()})
+    path = bench_cli.LAYOUT_GALLERY_TASK
+    study = Study(str(path), file_sha256(path), {}, grid, 4, True)
+    bound = bind(study)
+    assert study.size == len(bound.placements) == 16
+    st = bound.stations
+    for placement in bound.placements:  # inverse kinematics only: both stations reached
+        assert all(st.solve(k, st.nominal[k], np.zeros(4), placement).outcome == "ok" for k in (0, 1))

@@ -14,6 +14,10 @@ CASE_PROVIDERS: list[Callable[[], list]] = []
 
 _ROOT = Path(__file__).resolve().parents[2]
 LAYOUT_TASK = _ROOT / "tasks" / "task_a.toml"  # the layout study's rates: the 2R task's placements
+# and a six-joint gallery arm's: the PUMA 560's 16 placements within 3 cm of its task (offset in y
+# towards the arm, where every placement is reachable on the task's branch)
+LAYOUT_GALLERY_TASK = _ROOT / "tasks" / "task_puma560.toml"
+LAYOUT_GALLERY_GRID = {"x": (-0.03, 0.03, 4), "y": (0.01, 0.07, 4)}
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -61,14 +65,19 @@ def run(args: argparse.Namespace) -> int:
     )
     if not args.no_layout and LAYOUT_TASK.is_file():
         from pipeline.layout.bench import layout_rates
+        from pipeline.layout.study import Axis, Grid
 
         result["layout"] = layout_rates(LAYOUT_TASK, log=common.say)
+        if LAYOUT_GALLERY_TASK.is_file():
+            grid = Grid(**{k: Axis(*v) for k, v in LAYOUT_GALLERY_GRID.items()})
+            result["layout_gallery"] = layout_rates(LAYOUT_GALLERY_TASK, grid=grid, log=common.say)
     if args.json:
         common.print_json(result)
     else:
         print(bench.format_table(result))
-        if "layout" in result:
-            print(_layout_line(result["layout"]))
+        for key in ("layout", "layout_gallery"):
+            if key in result:
+                print(_layout_line(result[key]))
     return common.EXIT_OK
 
 
