@@ -312,7 +312,9 @@ def test_each_gallery_arm_is_solved_within_its_limits_replayed_and_logged(run):
     for stem, d in g.items():
         assert d["status"] == "converged" and d["within_limits"], stem
         # tracking: measured 2.9e-4 rad on the Panda with its 33 B-spline terms (3.3e-5 with the 6 Legendre
-        # terms it had, 13 % further from the optimum); under 5e-5 rad on the other arms
+        # terms it had, 13 % further from the optimum); under 5e-5 rad on the other arms. The held torque's
+        # error is about (h/2) jerk / Kp (pipeline.sim.simulate): the B-spline optimum's jerk is up to
+        # 35 000 rad/s^3 (the Legendre motion's 2 000), and the error halves with h (measured)
         assert d["feedforward_torque_error"] < 1e-6 and d["computed_torque_tracking_error"] < 1e-3, stem
         assert d["standard_effort"] > d["optimal_effort"], stem  # the optimum beats the industry's motion
         for f in d["files"]:

@@ -70,7 +70,9 @@ CONTROLLERS = ("feedforward", "computed-torque")
 # thesis's three tasks: computed-torque tracking error 6e-6 to 1.3e-5 rad with the default gains,
 # feedforward drift 5e-7 to 2e-6 rad, 40-65 ms per simulation (900-1400 steps). Halving it
 # halves the computed-torque error (the held torque lags the plan by up to one step) and
-# quarters the drift; doubling it (1e-3 s) still tracks within 3e-5 rad.
+# quarters the drift; doubling it (1e-3 s) still tracks within 3e-5 rad. A motion of large jerk
+# tracks worse: the Panda's effort optimum within its limits (33 B-spline terms, jerk up to
+# 35 000 rad/s^3) 2.9e-4 rad at this step, 5.8e-4 at 1e-3 s, 1.1e-3 at 2e-3 s.
 DEFAULT_DT = 5e-4  # s
 
 # Computed-torque gains: each joint's error obeys e'' + Kd e' + Kp e = 0, critically damped
