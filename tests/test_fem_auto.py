@@ -177,4 +177,27 @@ def test_automatic_terms_stop_early_where_no_motion_meets_the_limits(a_prime):
     assert res.status.value == "infeasible" and len(history) == 2
     v = [h["least_violation"] for h in history]
     assert v[0] == pytest.approx(0.1, rel=0.05) and v[1] > ritz.VIOLATION_SHRINK * v[0]
-    assert "did not converge" in res.message and "least violation" in res.message
+    assert "meets no motion within the limits" in res.message and "least violation" in res.message
+
+
+def test_automatic_terms_keep_the_next_start_inside_the_allowed_range_of_T(a_prime):
+    # T in (0.3, 0.3101) s, and the least time within the torques is about 0.345 s: every count is
+    # infeasible, phase 1's T lies past T_max, and the next count starts from the last valid T
+    # (it was refused as a starting time outside the range)
+    lo, hi = np.full((4, 2), -np.inf), np.full((4, 2), np.inf)
+    hi[3] = [120.0, 60.0]
+    lo[3] = -hi[3]
+    spec = replace(
+        a_prime.spec,
+        objective="time",
+        free_T=True,
+        T=0.31,
+        T_min=0.3,
+        T_max=0.3101,
+        terms="bspline",
+        base="cubic",
+        n_terms="auto",
+        bounds=Bounds(lo, hi),
+    )
+    res = ritz.solve(spec, a_prime.dynamics)
+    assert res.status.value == "infeasible" and len(res.extra["terms_history"]) >= 2

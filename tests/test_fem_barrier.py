@@ -200,3 +200,44 @@ def test_a_start_outside_the_limits_is_slowed_down_into_them(a_prime):
     nlp2 = ritz.CompiledNLP(stuck, a_prime.dynamics, ritz.constraint_nodes(stuck), None)
     x2 = nlp2.start(np.zeros((2, 8)), 0.3)
     assert ritz.slowed_start(nlp2, x2) is x2
+
+
+def test_a_start_is_slowed_down_no_further_than_T_max(a_prime):
+    # doubling 0.35 s would pass T_max = 0.65 s: the last try is just inside it, and the start is
+    # slowed down into the limits there instead of being left to phase 1
+    spec = replace(_least_time(a_prime, 0.35, 12), T_max=0.65)
+    nlp = ritz.CompiledNLP(spec, a_prime.dynamics, ritz.constraint_nodes(spec), None)
+    x0 = nlp.start(np.zeros((2, 12)), 0.35)
+    assert np.any(nlp.evaluate(x0, 0).g <= 0)
+    x = ritz.slowed_start(nlp, x0)
+    assert x is not x0 and 0.35 < x[nlp.iT] < 0.65
+    assert np.all(nlp.evaluate(x, 0).g > 0)
+
+
+def test_phase_1_never_takes_a_traveling_time_at_or_below_zero(a_prime):
+    # from 0.1 ms no slower replay within 2^10 is inside the limits: phase 1 runs, and with its
+    # slack above the violation a point of T <= 0 once passed for interior (then a traceback)
+    res = ritz.solve(_least_time(a_prime, 1e-4, 12), a_prime.dynamics)
+    assert res.converged and res.T > 0.3
+
+
+def test_the_least_time_ignores_romberg(a_prime):
+    # no integral to refine: the nodes that carry the limits come from the Gauss rule
+    spec = _least_time(a_prime, 1.0, 12)
+    plain = ritz.solve(spec, a_prime.dynamics)
+    res = ritz.solve(replace(spec, quadrature="romberg"), a_prime.dynamics)
+    assert res.converged and pytest.approx(plain.T, rel=1e-12) == res.T
+
+
+def test_the_peak_objective_with_limits_no_motion_meets_ends_infeasible(a_prime):
+    spec = replace(
+        a_prime.spec,
+        objective="peak",
+        terms="legendre",
+        base="cubic",
+        n_terms=4,
+        bounds=_limits(2, tau=np.array([0.5, 0.5])),
+    )
+    res = ritz.solve(spec, a_prime.dynamics)
+    assert res.status.value == "infeasible" and res.extra["least_violation"] > 1.0
+    assert "peak_gap" not in res.extra

@@ -151,10 +151,17 @@ def run(args: argparse.Namespace) -> int:
     limits_line = limits_record(exp, result.states, result.T)[1]
     print(f"limits    {limits_line}" + ("" if exp.spec.bounds else " (not imposed)"))
     if result.status.value == "infeasible":
-        # the one line that says why: no motion of this program keeps within the limits
+        # the one line that says why: no motion of this program keeps within the limits (phase 1's
+        # least violation may be the traveling time's own range, which the limits' line cannot say)
+        s = result.spec
+        past_T = s.free_T and not (s.T_min < result.T and (s.T_max is None or s.T_max > result.T))
+        where = f"T = {result.T:.4g} s" + (
+            f" (outside the allowed T range {s.T_min:g} to {'inf' if s.T_max is None else f'{s.T_max:g}'} s)"
+            if past_T
+            else ""
+        )
         print(
-            f"error: no motion of this program keeps within the limits at T = {result.T:.4g} s; "
-            f"the best found: {limits_line}",
+            f"error: no motion of this program keeps within the limits at {where}; the best found: {limits_line}",
             file=sys.stderr,
         )
     return common.EXIT_OK if result.converged else common.EXIT_NOT_CONVERGED

@@ -317,7 +317,9 @@ class MotionNLP:
         spec = self.spec
         c, T, extra = self.split(x)
         if not T > 0:
-            nan = np.full(self._n_constraints(), -1.0)
+            # no motion: every constraint infinitely violated, so that no search (phase 1's,
+            # whose slack would offset a finite violation) accepts a point with T <= 0
+            nan = np.full(self._n_constraints(), -math.inf)
             return sumt.Evaluation(f=math.inf, g=nan, h=np.zeros(0))
         Z, basis = self._states(c, T)
         if order == 0:
@@ -836,7 +838,7 @@ class CompiledNLP(MotionNLP):
             return super().evaluate(x, order)
         T = x[self.iT] if self.iT is not None else self.spec.T
         if not T > 0:
-            return sumt.Evaluation(f=math.inf, g=np.full(self._n_constraints(), -1.0), h=np.zeros(0))
+            return sumt.Evaluation(f=math.inf, g=np.full(self._n_constraints(), -math.inf), h=np.zeros(0))
         code, f, _P, g = self.problem.evaluate(x, 0.0)
         if code not in (0, 1):
             f = math.nan
@@ -857,6 +859,7 @@ class CompiledNLP(MotionNLP):
 SLOW_DOUBLINGS = 10  # a start outside the limits is slowed down at most 2^10 times
 SLOW_BISECTIONS = 8  # then brought back towards the limits (in log T) this many times
 SLOW_MARGIN = 0.05  # and started this share of the slowing down above the least feasible T found
+SLOW_INSIDE = 1e-3  # where doubling passes T_max, T_max less this share of the way from the last T
 
 
 def slowed_start(nlp: MotionNLP, x0: np.ndarray) -> np.ndarray:
@@ -867,9 +870,10 @@ def slowed_start(nlp: MotionNLP, x0: np.ndarray) -> np.ndarray:
     within the limits, a slow enough replay is too. T is doubled until every constraint holds,
     then bisected (in log T) back towards the limits and the start taken :data:`SLOW_MARGIN` of
     the slowing down above the least feasible T found: near the limits, where the least time's
-    optimum is, and for a start that was nearly feasible (an exchange round's) nearly unmoved. SUMT's phase 1
-    (an auxiliary problem of a Newton solve each stage, on the Python path) is needed only where
-    no slower replay is within the limits; ``x0`` is returned unchanged then, or when it is
+    optimum is, and for a start that was nearly feasible (an exchange round's) nearly unmoved.
+    Where doubling would pass T_max, the last try is just inside it. SUMT's phase 1 (an auxiliary
+    problem of a Newton solve each stage, on the Python path) is needed only where no slower
+    replay (within T_max) is within the limits; ``x0`` is returned unchanged then, or when it is
     already interior, or when T is fixed or the problem has epigraph variables."""
     if nlp.iT is None or nlp.n_extra or not nlp.bounds:
         return x0
@@ -887,10 +891,13 @@ def slowed_start(nlp: MotionNLP, x0: np.ndarray) -> np.ndarray:
     lo, hi = T0, None
     for _ in range(SLOW_DOUBLINGS):
         slower = 2.0 * lo
-        if slower >= longest:
-            break
+        last = slower >= longest
+        if last:  # the last try: just inside the longest time allowed
+            slower = longest - SLOW_INSIDE * (longest - lo)
         if feasible(slower):
             hi = slower
+            break
+        if last:
             break
         lo = slower
     if hi is None:
@@ -1096,6 +1103,10 @@ def _solve(spec, dyn, c0, T0, options, engine, t_start) -> ProgramResult:
     if spec.free_T and not (spec.T_min < T0 and (spec.T_max is None or spec.T_max > T0)):
         raise InputError(f"starting time {T0} s is outside the allowed range of T")
     run_spec = spec if (spec.free_T or T0 == spec.T) else replace(spec, T=T0)
+    if run_spec.objective == "time" and run_spec.quadrature != "gauss-legendre":
+        # no integral: the rule only places the nodes that carry the limits (Romberg's levels
+        # refine an integral's value, of which the least time has none)
+        run_spec = replace(run_spec, quadrature="gauss-legendre")
     compiled = _use_compiled(run_spec, dyn, engine)
     NLP = CompiledNLP if compiled else MotionNLP
     iterations = outer = 0
@@ -1109,6 +1120,7 @@ def _solve(spec, dyn, c0, T0, options, engine, t_start) -> ProgramResult:
         res = sumt.minimize(nlp, nlp.start(c0, T0), options)
         iterations, outer = res.newton_iterations, res.outer_iterations
         check = SolveStatus.EXCHANGE_NOT_SETTLED
+        gap = math.nan  # the last exchange's peak gap (none when phase 1 met no interior point)
         for _ in range(PEAK_EXCHANGE_ROUNDS + 1):
             if res.status is SolveStatus.INFEASIBLE:
                 break  # more nodes only add constraints to a problem phase 1 could not meet
@@ -1140,7 +1152,7 @@ def _solve(spec, dyn, c0, T0, options, engine, t_start) -> ProgramResult:
             iterations += res.newton_iterations
             outer += res.outer_iterations
         rule_name = "chebyshev-lobatto" if run_spec.expansion().breakpoints() is None else "element-lobatto"
-        extra_info = {"peak_gap": max(0.0, float(gap))}
+        extra_info = {"peak_gap": max(0.0, gap)} if math.isfinite(gap) else {}
     else:
         extra_info = {}
         romberg = run_spec.quadrature == "romberg"
@@ -1277,11 +1289,12 @@ def _solve_auto_terms(
                     f"trying {m_next}, {time.perf_counter() - t_start:.1f} s so far"
                 )
             c_start = fam.refined(r.weights, m_next)
-            T_start = r.T if spec.free_T else T_first
+            T_start = _next_T_start(spec, r.T, T_start)
             m = m_next
             continue
         if not r.converged:
-            message = f"the solve with {m} terms did not converge" + (f" ({r.message})" if r.message else "")
+            what = "meets no motion within the limits" if status is SolveStatus.INFEASIBLE else "did not converge"
+            message = f"the solve with {m} terms {what}" + (f" ({r.message})" if r.message else "")
             break
         values = [h["objective_value"] for h in history if h["status"] == SolveStatus.CONVERGED.value]
         estimate = _terms_error_estimate(values)
@@ -1299,7 +1312,7 @@ def _solve_auto_terms(
             message = f"the optimum does not settle to {spec.terms_rtol:g} within {AUTO_TERMS_MAX} terms"
             break
         c_start = fam.refined(r.weights, m_next)
-        T_start = r.T if spec.free_T else T_first
+        T_start = _next_T_start(spec, r.T, T_start)
         m = m_next
     return replace(
         r,
@@ -1318,6 +1331,15 @@ def _solve_auto_terms(
             "terms_history": history,
         },
     )
+
+
+def _next_T_start(spec: ProgramSpec, T: float, previous: float) -> float:
+    """The next term count's starting T: the last solve's (free T), where it is inside the allowed
+    range (phase 1's least violation may lie past T_max), else the last start."""
+    if not spec.free_T:
+        return previous
+    inside = spec.T_min < T and (spec.T_max is None or spec.T_max > T)
+    return T if inside else previous
 
 
 VIOLATION_SHRINK = 0.5  # auto terms go on past counts that cannot meet the limits while this falls so
