@@ -836,6 +836,8 @@ static int pp_direction(pp_work* wk, int shift) {{
     for (long e = 0; e < ne; ++e) v[nc + e] = de[e];
     return 0;
   }}
+  /* with shift, as the reference: where no shift made it positive definite, the eigenvalues */
+  if (shift && wk->nx <= PP_EIGEN_MAX && pp_direction_eigen(wk) == 0) return 0;
   return 1;
 }}
 
