@@ -4,7 +4,7 @@
 Each rate is the wall time of all the study's chunks, from submission to the last result, with
 everything that happens once per process left out and reported apart: starting the cluster, and
 preparing the study in each worker (imports, model, compiled kernels), which :func:`warm` does on
-every worker before the clock starts (as the serial run prepares this process before its own).
+every worker before the clock starts (as the serial run's own process is prepared before its).
 So ``dask_overhead = (t_1 - t_serial) / t_serial`` is what Dask adds per placement (scheduling,
 serialising chunks and results), and ``ratio_2_to_1`` the parallel speed-up. Nothing is written
 to disk. Speed is measured here, never asserted by tests.
@@ -13,10 +13,12 @@ to disk. Speed is measured here, never asserted by tests.
 from __future__ import annotations
 
 import contextlib
+import multiprocessing
 import os
 import statistics
 import time
 from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -37,6 +39,11 @@ def warm(study: Study) -> int:
     bound = bind(study)
     evaluate_placement(bound, -1, None, np.zeros(4))
     return os.getpid()
+
+
+def _serial_process(study: Study) -> tuple[float, dict[str, int]]:
+    """The serial run, in a process of its own (see :func:`layout_rates`)."""
+    return _timed(study, None)
 
 
 def _timed(study: Study, client: Any) -> tuple[float, dict[str, int]]:
@@ -61,12 +68,16 @@ def layout_rates(
     repeats: int = 3,
     log: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:
-    """Placements per second of a layout study of ``task`` over ``grid``: serial in this process,
-    and on a LocalCluster of each number of ``workers`` (single-threaded processes).
+    """Placements per second of a layout study of ``task`` over ``grid``: serial in one plain
+    process, and on a LocalCluster of each number of ``workers`` (single-threaded processes).
 
-    The clusters are started (and warmed) first, then the whole study runs ``repeats`` times in
-    each mode, interleaved (serial, 1 worker, 2 workers, serial, ...) so that a change in the
-    machine's load falls on every mode alike; each rate is from the median time. Returns plain
+    The serial run is one plain process of its own (spawned, warmed like the workers): in this
+    process the clients' and the LocalClusters' event loops share the interpreter with it, which
+    slowed it by some 15 % (measured: 3.1 s alone, 3.6 s beside two open clusters, for the 2R
+    task's 64 placements) and made Dask's overhead look negative. The clusters are started (and
+    warmed) first, then the whole study runs ``repeats`` times in each mode, interleaved (serial,
+    1 worker, 2 workers, serial, ...) so that a change in the machine's load falls on every mode
+    alike; each rate is from the median time. Returns plain
     data: rates, median and all times, cluster start-up and warm-up times, the ratio of the
     2-worker to the 1-worker rate, Dask's overhead per placement relative to the serial time, the
     outcomes, and the machine's load average before and after (the runs share the machine)."""
@@ -75,11 +86,11 @@ def layout_rates(
     study = Study(str(path.resolve()), file_sha256(path), dict(overrides or {}), grid, chunk, standard)
     load_before = os.getloadavg()
     exp = experiment_of(study)
-    bind(study, exp)
-    warm(study)
-    evaluate_chunk(study, study.chunks()[0])  # this process warm, as the workers will be
     n = study.size
     with contextlib.ExitStack() as stack:
+        serial = stack.enter_context(ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")))
+        serial.submit(warm, study).result()
+        serial.submit(evaluate_chunk, study, study.chunks()[0]).result()  # warm, as the workers will be
         clients, info = {}, {}
         for count in workers:
             t0 = time.perf_counter()
@@ -96,7 +107,7 @@ def layout_rates(
         times: dict[Any, list[float]] = {"serial": [], **{c: [] for c in workers}}
         outcomes: dict[str, int] = {}
         for _ in range(repeats):
-            seconds, outcomes = _timed(study, None)
+            seconds, outcomes = serial.submit(_serial_process, study).result()
             times["serial"].append(seconds)
             for count, client in clients.items():
                 times[count].append(_timed(study, client)[0])
