@@ -181,7 +181,7 @@ def test_bench_measures_the_layout_on_the_2r_task_and_a_six_joint_gallery_arm(mo
     from pipeline.cli import bench as bench_cli
     from pipeline.cli import main
     from pipeline.layout.evaluate import bind
-    from pipeline.layout.study import Axis, Grid, Study, file_sha256
+    from pipeline.layout.study import Study, file_sha256
 
     calls = []
 
@@ -196,7 +196,7 @@ def test_bench_measures_the_layout_on_the_2r_task_and_a_six_joint_gallery_arm(mo
     assert out["layout"]["task"] == "task_a.toml" and out["layout_gallery"]["task"] == "task_puma560.toml"
     assert [c[0] for c in calls] == ["task_a.toml", "task_puma560.toml"]
     grid = calls[1][1]
-    assert grid == Grid(**{k: Axis(*v) for k, v in bench_cli.LAYOUT_GALLERY_GRID.items()})
+    assert grid == layout_bench.GALLERY_GRID
     path = bench_cli.LAYOUT_GALLERY_TASK
     study = Study(str(path), file_sha256(path), {}, grid, 4, True)
     bound = bind(study)

@@ -14,10 +14,8 @@ CASE_PROVIDERS: list[Callable[[], list]] = []
 
 _ROOT = Path(__file__).resolve().parents[2]
 LAYOUT_TASK = _ROOT / "tasks" / "task_a.toml"  # the layout study's rates: the 2R task's placements
-# and a six-joint gallery arm's: the PUMA 560's 16 placements within 3 cm of its task (offset in y
-# towards the arm, where every placement is reachable on the task's branch)
+# and a six-joint gallery arm's (on pipeline.layout.bench.GALLERY_GRID)
 LAYOUT_GALLERY_TASK = _ROOT / "tasks" / "task_puma560.toml"
-LAYOUT_GALLERY_GRID = {"x": (-0.03, 0.03, 4), "y": (0.01, 0.07, 4)}
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -64,13 +62,11 @@ def run(args: argparse.Namespace) -> int:
         cases, log=common.say, peers=args.peers, with_scaling=not args.no_scaling, with_limits=not args.no_limits
     )
     if not args.no_layout and LAYOUT_TASK.is_file():
-        from pipeline.layout.bench import layout_rates
-        from pipeline.layout.study import Axis, Grid
+        from pipeline.layout.bench import GALLERY_GRID, layout_rates
 
         result["layout"] = layout_rates(LAYOUT_TASK, log=common.say)
         if LAYOUT_GALLERY_TASK.is_file():
-            grid = Grid(**{k: Axis(*v) for k, v in LAYOUT_GALLERY_GRID.items()})
-            result["layout_gallery"] = layout_rates(LAYOUT_GALLERY_TASK, grid=grid, log=common.say)
+            result["layout_gallery"] = layout_rates(LAYOUT_GALLERY_TASK, grid=GALLERY_GRID, log=common.say)
     if args.json:
         common.print_json(result)
     else:

@@ -154,7 +154,7 @@ def run(args: argparse.Namespace) -> int:
         # the one line that says why: no motion of this program keeps within the limits (phase 1's
         # least violation may be the traveling time's own range, which the limits' line cannot say)
         s = result.spec
-        past_T = s.free_T and not (s.T_min < result.T and (s.T_max is None or s.T_max > result.T))
+        past_T = s.free_T and not s.T_allowed(result.T)
         where = f"T = {result.T:.4g} s" + (
             f" (outside the allowed T range {s.T_min:g} to {'inf' if s.T_max is None else f'{s.T_max:g}'} s)"
             if past_T

@@ -29,6 +29,9 @@ from pipeline.layout.runner import open_client, run_chunks
 from pipeline.layout.study import DEFAULT_CHUNK, Axis, Grid, Study, file_sha256
 
 DEFAULT_GRID = Grid(x=Axis(-0.1, 0.1, 8), z=Axis(-0.1, 0.1, 8))  # 64 placements in 8 rows
+# a six-joint gallery arm's study (the PUMA 560's task): 16 placements within 3 cm of its task,
+# offset in y towards the arm, where every placement is reachable on the task's branch
+GALLERY_GRID = Grid(x=Axis(-0.03, 0.03, 4), y=Axis(0.01, 0.07, 4))
 TARGET_RATIO = 1.7  # issue 13: 2 workers at least 1.7 times the rate of 1
 TARGET_OVERHEAD = 0.10  # issue 13: Dask's overhead per placement under 10 % of the serial time
 
@@ -39,11 +42,6 @@ def warm(study: Study) -> int:
     bound = bind(study)
     evaluate_placement(bound, -1, None, np.zeros(4))
     return os.getpid()
-
-
-def _serial_process(study: Study) -> tuple[float, dict[str, int]]:
-    """The serial run, in a process of its own (see :func:`layout_rates`)."""
-    return _timed(study, None)
 
 
 def _timed(study: Study, client: Any) -> tuple[float, dict[str, int]]:
@@ -77,10 +75,10 @@ def layout_rates(
     task's 64 placements) and made Dask's overhead look negative. The clusters are started (and
     warmed) first, then the whole study runs ``repeats`` times in each mode, interleaved (serial,
     1 worker, 2 workers, serial, ...) so that a change in the machine's load falls on every mode
-    alike; each rate is from the median time. Returns plain
-    data: rates, median and all times, cluster start-up and warm-up times, the ratio of the
-    2-worker to the 1-worker rate, Dask's overhead per placement relative to the serial time, the
-    outcomes, and the machine's load average before and after (the runs share the machine)."""
+    alike; each rate is from the median time. Returns plain data: rates, median and all times,
+    cluster start-up and warm-up times, the ratio of the 2-worker to the 1-worker rate, Dask's
+    overhead per placement relative to the serial time, the outcomes, and the machine's load
+    average before and after (the runs share the machine)."""
     say = log or (lambda _msg: None)
     path = Path(task)
     study = Study(str(path.resolve()), file_sha256(path), dict(overrides or {}), grid, chunk, standard)
@@ -107,7 +105,7 @@ def layout_rates(
         times: dict[Any, list[float]] = {"serial": [], **{c: [] for c in workers}}
         outcomes: dict[str, int] = {}
         for _ in range(repeats):
-            seconds, outcomes = serial.submit(_serial_process, study).result()
+            seconds, outcomes = serial.submit(_timed, study, None).result()
             times["serial"].append(seconds)
             for count, client in clients.items():
                 times[count].append(_timed(study, client)[0])

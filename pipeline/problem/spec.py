@@ -118,6 +118,10 @@ class ProgramSpec:
                 f"bounds have {self.bounds.lower.shape[1]} joints, the boundary conditions {self.boundary.n}"
             )
 
+    def T_allowed(self, T: float) -> bool:
+        """Whether ``T`` lies in the open range (T_min, T_max) a free T may take."""
+        return self.T_min < T and (self.T_max is None or self.T_max > T)
+
     @property
     def auto_terms(self) -> bool:
         return self.n_terms == AUTO

@@ -435,7 +435,7 @@ def collocate(
     if b.n != robot.n:
         raise InputError(f"the boundary conditions have {b.n} joints, the model {robot.n}")
     T0 = initial.T if initial is not None else spec.T
-    if spec.free_T and not (spec.T_min < T0 and (spec.T_max is None or spec.T_max > T0)):
+    if spec.free_T and not spec.T_allowed(T0):
         raise InputError(f"starting time {T0} s is outside the allowed range of T")
     if spec.free_T and spec.T_max is not None and not spec.T_max > spec.T_min:
         raise InputError(f"T_max = {spec.T_max} s must exceed T_min = {spec.T_min} s")

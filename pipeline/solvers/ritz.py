@@ -917,22 +917,17 @@ def slowed_start(nlp: MotionNLP, x0: np.ndarray) -> np.ndarray:
 WARM_GAP = 1e-5  # a warm re-solve's first barrier stage: its duality-gap bound relative to |f|
 
 
-def _warm(options: sumt.Options | None, previous: sumt.Result | None, nlp: MotionNLP, x0: np.ndarray):
+def _warm(options: sumt.Options | None, previous: sumt.Result | None) -> sumt.Options | None:
     """The options of a re-solve (a finer rule, or nodes where a bound was exceeded) started from
-    the previous optimum, when that start is interior: it is nearly optimal again, so the barrier
-    starts where its gap bound ``m r`` is :data:`WARM_GAP` of the value instead of 1 % (the cold
-    rule), skipping the stages that would pull it back towards the centre first. A start phase 1
-    must move is not near the barrier's trajectory (from it, small r jams: the 2R effort within
-    a torque limit took 1086 Newton steps without converging, against 163 cold), nor is one
-    after a user's r0, an unconverged previous solve, or a problem without inequalities."""
-    opts = options or sumt.Options()
-    m = nlp._n_constraints()
-    if previous is None or opts.r0 is not None or not previous.converged or m == 0:
+    the ``previous`` optimum: it is nearly optimal again, so where it is interior SUMT starts the
+    barrier with its gap bound at :data:`WARM_GAP` of the value instead of 1 % (sumt's
+    ``warm_gap``), skipping the stages that would pull it back towards the centre first. A start
+    phase 1 must move is not near the barrier's trajectory (from it, small r jams: the 2R effort
+    within a torque limit took 1086 Newton steps without converging, against 163 cold), so sumt
+    keeps step 2's rule there; and so after an unconverged previous solve."""
+    if previous is None or not previous.converged:
         return options
-    g = nlp.evaluate(x0, 0).g
-    if not np.all(g > 0):
-        return options
-    return replace(opts, r0=WARM_GAP * (1.0 + abs(float(previous.f))) / m)
+    return replace(options or sumt.Options(), warm_gap=WARM_GAP)
 
 
 def _minimize(
@@ -944,7 +939,7 @@ def _minimize(
     compiled path runs directly."""
     if not (isinstance(nlp, CompiledNLP) and nlp.problem.ng == 0 and nlp.n_extra == 0):
         x0 = slowed_start(nlp, x0)
-        return sumt.minimize(nlp, x0, _warm(options, previous, nlp, x0))
+        return sumt.minimize(nlp, x0, _warm(options, previous))
     opts = options or sumt.Options()
     t0 = time.perf_counter()
     x, f, _P, its, code = nlp.problem.minimize(x0, 1.0, opts.max_newton, opts.newton_tol)
@@ -1100,7 +1095,7 @@ def _solve(spec, dyn, c0, T0, options, engine, t_start) -> ProgramResult:
     n, m = spec.boundary.n, spec.n_terms
     c0 = np.zeros((n, m)) if c0 is None else np.asarray(c0, dtype=float).reshape(n, m)
     T0 = spec.T if T0 is None else float(T0)
-    if spec.free_T and not (spec.T_min < T0 and (spec.T_max is None or spec.T_max > T0)):
+    if spec.free_T and not spec.T_allowed(T0):
         raise InputError(f"starting time {T0} s is outside the allowed range of T")
     run_spec = spec if (spec.free_T or T0 == spec.T) else replace(spec, T=T0)
     if run_spec.objective == "time" and run_spec.quadrature != "gauss-legendre":
@@ -1228,7 +1223,7 @@ def _solve(spec, dyn, c0, T0, options, engine, t_start) -> ProgramResult:
     else:
         value = float(res.f) if exact_value else objective_value(run_spec, dyn, c, T)
     status = res.status if not res.converged else check
-    if res.status is SolveStatus.INFEASIBLE:  # in the unit of the worst limit (N m, rad, ...)
+    if res.status is SolveStatus.INFEASIBLE:  # in SI units (N m, rad, ...; s for T's own range)
         extra_info["least_violation"] = res.least_violation
     final_spec = run_spec if T == run_spec.T else replace(run_spec, T=T)
     return ProgramResult(
@@ -1288,29 +1283,26 @@ def _solve_auto_terms(
                     f"auto terms: {m} per joint cannot meet the limits (least violation {violation:.3g}); "
                     f"trying {m_next}, {time.perf_counter() - t_start:.1f} s so far"
                 )
-            c_start = fam.refined(r.weights, m_next)
-            T_start = _next_T_start(spec, r.T, T_start)
-            m = m_next
-            continue
-        if not r.converged:
-            what = "meets no motion within the limits" if status is SolveStatus.INFEASIBLE else "did not converge"
-            message = f"the solve with {m} terms {what}" + (f" ({r.message})" if r.message else "")
-            break
-        values = [h["objective_value"] for h in history if h["status"] == SolveStatus.CONVERGED.value]
-        estimate = _terms_error_estimate(values)
-        history[-1]["error_estimate"] = estimate
-        if log is not None:
-            said = "-" if estimate is None else f"{estimate:.1e}"
-            log(
-                f"auto terms: {m} per joint, value {r.objective_value:.10g}, estimated relative error {said} "
-                f"(asked {spec.terms_rtol:g}), {time.perf_counter() - t_start:.1f} s so far"
-            )
-        if estimate is not None and estimate <= spec.terms_rtol:
-            break
-        if m_next > AUTO_TERMS_MAX:
-            status = SolveStatus.MAX_ITERATIONS
-            message = f"the optimum does not settle to {spec.terms_rtol:g} within {AUTO_TERMS_MAX} terms"
-            break
+        else:
+            if not r.converged:
+                what = "meets no motion within the limits" if status is SolveStatus.INFEASIBLE else "did not converge"
+                message = f"the solve with {m} terms {what}" + (f" ({r.message})" if r.message else "")
+                break
+            values = [h["objective_value"] for h in history if h["status"] == SolveStatus.CONVERGED.value]
+            estimate = _terms_error_estimate(values)
+            history[-1]["error_estimate"] = estimate
+            if log is not None:
+                said = "-" if estimate is None else f"{estimate:.1e}"
+                log(
+                    f"auto terms: {m} per joint, value {r.objective_value:.10g}, estimated relative error {said} "
+                    f"(asked {spec.terms_rtol:g}), {time.perf_counter() - t_start:.1f} s so far"
+                )
+            if estimate is not None and estimate <= spec.terms_rtol:
+                break
+            if m_next > AUTO_TERMS_MAX:
+                status = SolveStatus.MAX_ITERATIONS
+                message = f"the optimum does not settle to {spec.terms_rtol:g} within {AUTO_TERMS_MAX} terms"
+                break
         c_start = fam.refined(r.weights, m_next)
         T_start = _next_T_start(spec, r.T, T_start)
         m = m_next
@@ -1336,10 +1328,7 @@ def _solve_auto_terms(
 def _next_T_start(spec: ProgramSpec, T: float, previous: float) -> float:
     """The next term count's starting T: the last solve's (free T), where it is inside the allowed
     range (phase 1's least violation may lie past T_max), else the last start."""
-    if not spec.free_T:
-        return previous
-    inside = spec.T_min < T and (spec.T_max is None or spec.T_max > T)
-    return T if inside else previous
+    return T if spec.free_T and spec.T_allowed(T) else previous
 
 
 VIOLATION_SHRINK = 0.5  # auto terms go on past counts that cannot meet the limits while this falls so

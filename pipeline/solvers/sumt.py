@@ -94,6 +94,9 @@ class Options:
     newton_tol: float = 1e-13  # relative Newton decrement that ends one minimisation
     max_outer: int = 40
     max_newton: int = 200
+    # a re-solve from a nearly optimal start: where x0 is interior (no phase 1), r1 makes the gap
+    # bound m r1 this share of 1 + |f(x0)| instead of step 2's 1 % (None: step 2; r0 wins)
+    warm_gap: float | None = None
     extrapolate: bool = True
 
 
@@ -330,7 +333,8 @@ def minimize(nlp: NLP, x0: Sequence[float] | np.ndarray, options: Options | None
         return _result(x, ev, Status.NOT_FINITE, 0, 0, t_start, math.nan, history, "f, g or h not finite at x0")
 
     # Step 1: an interior point
-    if ev.g.size and np.any(ev.g <= 0):
+    interior = not (ev.g.size and np.any(ev.g <= 0))
+    if not interior:
         aux = _Phase1(nlp, x)
         # a starts just above the worst violation, and the barrier's weight r1 m is a fraction of
         # it: with r1 = 1 and thousands of constraints (bounds at every node) the barrier's centre
@@ -377,7 +381,12 @@ def minimize(nlp: NLP, x0: Sequence[float] | np.ndarray, options: Options | None
             return res
 
     m, p = ev.g.size, ev.h.size
-    r = opts.r0 if opts.r0 is not None else _initial_r(ev)
+    if opts.r0 is not None:
+        r = opts.r0
+    elif opts.warm_gap is not None and interior and m:
+        r = opts.warm_gap * (1.0 + abs(float(ev.f))) / m
+    else:
+        r = _initial_r(ev)
     if m == 0 and p == 0:
         r = 1.0  # unconstrained: one Newton minimisation, r plays no part
 
