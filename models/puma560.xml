@@ -110,16 +110,23 @@
 
   <!-- Drive data per joint, in joint order, for the actuator model of the limits issue
        (models/README.md gives the sources and what is missing). Motor-side values: multiply by
-       G (torque) or G^2 (inertia, viscous friction) for the joint side. No drive_torque_constant
-       or drive_winding_resistance array: a torque constant is published for joint 2 only
-       (0.228 N m/A, Corke, RVC 3rd ed., Fig. 9.7 code) and no winding resistance was reachable
-       for any joint (models/README.md, "Electrical drive data"). -->
+       G (torque) or G^2 (inertia, viscous friction) for the joint side. Torque constants and
+       winding resistances (models/README.md, "Electrical drive data"): joint 2's Km = 0.228 N m/A
+       is published (Corke, RVC 3rd ed., Fig. 9.7 code), joints 1 and 3 take it as an estimate
+       (the same motor type); no PUMA winding resistance and no wrist torque constant is reachable,
+       so those are real motors' datasheet values standing in, an ASSUMPTION: the wrist motors as an
+       Ametek Pittman 14204S004 (Kt 0.0306 N m/A, R = (Kt / Km)^2 = 0.252 ohm from its motor
+       constant Km 0.0609 N m/sqrt(W)), the large motors with the motor constant of a maxon RE 65
+       (353297: 0.123 N m/A, 0.365 ohm), R = (0.228 / 0.2036)^2 = 1.25 ohm. Only R / Kt^2 enters
+       the copper losses. -->
   <custom>
     <numeric name="drive_gear_ratio" data="-62.6111 107.815 -53.7063 76.0364 71.923 76.686"/>
     <numeric name="drive_rotor_inertia" data="200e-6 200e-6 200e-6 33e-6 33e-6 33e-6"/>
     <numeric name="drive_viscous_friction" data="1.48e-3 0.817e-3 1.38e-3 71.2e-6 82.6e-6 36.7e-6"/>
     <numeric name="drive_coulomb_friction_pos" data="0.395 0.126 0.132 11.2e-3 9.26e-3 3.96e-3"/>
     <numeric name="drive_coulomb_friction_neg" data="-0.435 -0.071 -0.105 -16.9e-3 -14.5e-3 -10.5e-3"/>
+    <numeric name="drive_torque_constant" data="0.228 0.228 0.228 0.0306 0.0306 0.0306"/>
+    <numeric name="drive_winding_resistance" data="1.25 1.25 1.25 0.252 0.252 0.252"/>
     <numeric name="joint_torque_limit" data="97.6 186.4 89.4 24.2 20.1 21.3"/>
   </custom>
 </mujoco>

@@ -17,11 +17,15 @@ schema's ``FileDescriptorSet`` stored in the file). Per trajectory ``<name>``:
 - ``/<name>/ee_path`` (``foxglove.SceneUpdate``), one message at the first sample: the
   end-effector path as a line strip in ``world``.
 
-and once per file ``/scene`` (``foxglove.SceneUpdate``): the world body's geoms (the base) in
-``world``, in their model colours. Geoms are drawn as MuJoCo's viewer draws them by default
+and once per file, in every file, ``/scene`` (``foxglove.SceneUpdate``): the world body's geoms
+(the base) in ``world``, in their model colours (an entity ``base`` without primitives where the
+world body has none). Geoms are drawn as MuJoCo's viewer draws them by default
 (groups 0-2, not fully transparent): boxes, spheres, ellipsoids and cylinders as Foxglove's
 primitives, a capsule as a cylinder and two spheres, a mesh as a ``TriangleListPrimitive`` of
-MuJoCo's compiled vertices and faces; a plane (a floor) is left to the panel's grid.
+MuJoCo's compiled vertices and faces (a URDF's COLLADA meshes among them, converted by
+:mod:`pipeline.model.meshes`); a plane (a floor) is left to the panel's grid. A body with mass
+and no visible geometry is drawn as capsules from its origin to its children's origins (a
+sphere where it has none): :func:`pipeline.io.viewing.stand_ins`, :mod:`pipeline.io.mcap_geometry`.
 
 The end-effector path is a ``SceneUpdate`` with a ``LinePrimitive`` because that is the message
 Foxglove's 3D panel draws as a polyline; ``PosesInFrame`` would need an orientation per point,
@@ -48,20 +52,15 @@ import errno
 import json
 import os
 import time
-import warnings
 from operator import itemgetter
 from pathlib import Path
 from typing import Any
 from xml.etree import ElementTree
 
 import foxglove
-import mujoco
 import numpy as np
 from foxglove.channels import FrameTransformsChannel, JointStatesChannel, SceneUpdateChannel
 from foxglove.messages import (
-    Color,
-    CubePrimitive,
-    CylinderPrimitive,
     FrameTransform,
     FrameTransforms,
     JointState,
@@ -69,19 +68,16 @@ from foxglove.messages import (
     LinePrimitive,
     LinePrimitiveLineType,
     Point3,
-    Pose,
     Quaternion,
     SceneEntity,
     SceneUpdate,
-    SpherePrimitive,
-    Timestamp,
-    TriangleListPrimitive,
     Vector3,
 )
 
 from pipeline.errors import InputError, one_line, quote
 from pipeline.io.foxglove import BASE_TOPIC, WORLD_FRAME
-from pipeline.io.viewing import trajectory_colors, visible_geom
+from pipeline.io.mcap_geometry import IDENTITY, Geometry, color, timestamp
+from pipeline.io.viewing import trajectory_colors
 from pipeline.model.kinematics import body_names, link_frames
 from pipeline.model.robot import Robot
 from pipeline.trajectory import Trajectory, check_trajectories
@@ -136,7 +132,7 @@ def write_mcap(
     records = {traj.name: _trajectory_record(traj) for traj in trajectories}
     model_files = _model_files(robot.path)
     tree = _FrameTree(robot)
-    geometry = _Geometry(robot)
+    geometry = Geometry(robot)
     colors = dict(zip([t.name for t in trajectories], trajectory_colors([t.name for t in trajectories]), strict=True))
     # A private context: channels of the global context would outlive this file and clash with
     # the same topics in the next experiment's file.
@@ -164,9 +160,9 @@ def write_mcap(
                     data=data,
                 )
             messages: list[tuple[int, _Channel, Any]] = []
+            # the base, in every file (an entity without primitives where the world body has no geoms)
             base = geometry.base_entity(start)
-            if base is not None:
-                messages.append((start, SceneUpdateChannel(BASE_TOPIC, context=ctx), SceneUpdate(entities=[base])))
+            messages.append((start, SceneUpdateChannel(BASE_TOPIC, context=ctx), SceneUpdate(entities=[base])))
             for traj in trajectories:
                 writer.write_metadata(f"trajectory/{traj.name}", records[traj.name])
                 messages += _messages(ctx, tree, geometry, traj, start, colors[traj.name])
@@ -249,14 +245,10 @@ def _nanoseconds(t: np.ndarray) -> list[int]:
     return [int(x) for x in np.rint(np.asarray(t, dtype=float) * 1e9).astype(np.int64)]
 
 
-def _timestamp(ns: int) -> Timestamp:
-    return Timestamp(ns // 1_000_000_000, ns % 1_000_000_000)
-
-
 def _messages(
     ctx: foxglove.Context,
     tree: _FrameTree,
-    geometry: _Geometry,
+    geometry: Geometry,
     traj: Trajectory,
     start: int,
     rgb: tuple[int, int, int],
@@ -275,17 +267,17 @@ def _messages(
             JointState(name=name, position=p, velocity=v, acceleration=a, effort=e)
             for name, p, v, a, e in zip(names, q[k], qd[k], qdd[k], tau[k], strict=True)
         ]
-        out.append((ns, states, JointStates(timestamp=_timestamp(ns), joints=joints)))
+        out.append((ns, states, JointStates(timestamp=timestamp(ns), joints=joints)))
 
     if traj.tau_analytic is not None:
         analytic = JointStatesChannel(f"{topic}/analytic_effort", context=ctx)
         for ns, efforts in zip(times, np.asarray(traj.tau_analytic, dtype=float).T.tolist(), strict=True):
             joints = [JointState(name=name, effort=e) for name, e in zip(names, efforts, strict=True)]
-            out.append((ns, analytic, JointStates(timestamp=_timestamp(ns), joints=joints)))
+            out.append((ns, analytic, JointStates(timestamp=timestamp(ns), joints=joints)))
 
     tf = FrameTransformsChannel(f"{topic}/tf", context=ctx)
     for ns, transforms in zip(times, tree.transforms(traj), strict=True):
-        stamp = _timestamp(ns)
+        stamp = timestamp(ns)
         msg = [
             FrameTransform(
                 timestamp=stamp,
@@ -308,143 +300,19 @@ def _messages(
         return out
     line = LinePrimitive(
         type=LinePrimitiveLineType.LineStrip,
-        pose=_IDENTITY,
+        pose=IDENTITY,
         thickness=_EE_PATH_THICKNESS,
         points=[Point3(x=x, y=y, z=z) for x, y, z in np.asarray(traj.ee, dtype=float).T.tolist()],
-        color=_color(rgb),
+        color=color(rgb),
     )
     entity = SceneEntity(
-        timestamp=_timestamp(first),
+        timestamp=timestamp(first),
         frame_id=WORLD_FRAME,
         id=f"{traj.name}/ee_path",
         lines=[line],  # lifetime left unset: the path stays for the whole recording
     )
     out.append((first, SceneUpdateChannel(f"{topic}/ee_path", context=ctx), SceneUpdate(entities=[entity])))
     return out
-
-
-def _color(rgb: tuple[int, int, int] | np.ndarray, alpha: float = 1.0) -> Color:
-    r, g, b = (float(c) / 255.0 for c in rgb[:3])
-    return Color(r=r, g=g, b=b, a=float(alpha))
-
-
-def _pose(pos: np.ndarray, quat: np.ndarray) -> Pose:
-    x, y, z = (float(v) for v in pos)
-    w, qx, qy, qz = (float(v) for v in quat)
-    return Pose(position=Vector3(x=x, y=y, z=z), orientation=Quaternion(x=qx, y=qy, z=qz, w=w))
-
-
-# explicit identity: an unset pose decodes as the all-zero (invalid) quaternion
-_IDENTITY = Pose(position=Vector3(x=0.0, y=0.0, z=0.0), orientation=Quaternion(w=1.0))
-
-
-class _Geometry:
-    """The model's visible geoms as Foxglove primitives in their body's frame.
-
-    Boxes, spheres, ellipsoids and cylinders map onto Foxglove's primitives; a capsule is a
-    cylinder with a sphere at each end (exactly its shape); a mesh is a ``TriangleListPrimitive``
-    with MuJoCo's compiled vertices and faces (already scaled, in the geom's frame). Geoms of
-    the world body form one entity on :data:`BASE_TOPIC` in their model colours; every other
-    body is one entity per trajectory, attached (``frame_locked``) to that trajectory's frame
-    ``<trajectory>/<body>`` and drawn in the trajectory's colour.
-    """
-
-    def __init__(self, robot: Robot):
-        m = robot.model
-        self.bodies = body_names(robot)
-        self.geoms: dict[int, list[int]] = {}  # body -> its drawn geoms
-        for g in range(m.ngeom):
-            if not visible_geom(m, g):
-                continue
-            kind = int(m.geom_type[g])
-            if kind == mujoco.mjtGeom.mjGEOM_PLANE:
-                continue  # a scene's floor: the 3D panel draws its own grid
-            if kind not in _DRAWN:
-                name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}"
-                what = mujoco.mjtGeom(kind).name.removeprefix("mjGEOM_").lower()
-                warnings.warn(f"{robot.path}: geom {name!r} is a {what}, which is not drawn", stacklevel=3)
-                continue
-            self.geoms.setdefault(int(m.geom_bodyid[g]), []).append(g)
-        self.model = m
-
-    def _primitives(self, geoms: list[int], rgb: tuple[int, int, int] | None) -> dict[str, list]:
-        m = self.model
-        out: dict[str, list] = {"cubes": [], "spheres": [], "cylinders": [], "triangles": []}
-        for g in geoms:
-            size, pos, quat = m.geom_size[g], m.geom_pos[g], m.geom_quat[g]
-            rgba = m.geom_rgba[g]
-            if rgb is None:  # the model's own colour, as it is
-                color = Color(r=float(rgba[0]), g=float(rgba[1]), b=float(rgba[2]), a=float(rgba[3]))
-            else:
-                color = _color(rgb, float(rgba[3]))
-            kind = int(m.geom_type[g])
-            if kind == mujoco.mjtGeom.mjGEOM_BOX:
-                out["cubes"].append(CubePrimitive(pose=_pose(pos, quat), size=_vector(2 * size), color=color))
-            elif kind in (mujoco.mjtGeom.mjGEOM_SPHERE, mujoco.mjtGeom.mjGEOM_ELLIPSOID):
-                half = np.full(3, size[0]) if kind == mujoco.mjtGeom.mjGEOM_SPHERE else size
-                out["spheres"].append(SpherePrimitive(pose=_pose(pos, quat), size=_vector(2 * half), color=color))
-            elif kind in (mujoco.mjtGeom.mjGEOM_CYLINDER, mujoco.mjtGeom.mjGEOM_CAPSULE):
-                radius, half = float(size[0]), float(size[1])
-                # top and bottom scale 1: a cylinder, not the cone an unset (zero) scale gives
-                extent = _vector(np.array([2 * radius, 2 * radius, 2 * half]))
-                out["cylinders"].append(
-                    CylinderPrimitive(pose=_pose(pos, quat), size=extent, bottom_scale=1.0, top_scale=1.0, color=color)
-                )
-                if kind == mujoco.mjtGeom.mjGEOM_CAPSULE:
-                    axis = np.zeros(3)
-                    mujoco.mju_rotVecQuat(axis, np.array([0.0, 0.0, half]), quat)
-                    ball = _vector(np.full(3, 2 * radius))
-                    for end in (pos - axis, pos + axis):
-                        out["spheres"].append(SpherePrimitive(pose=_pose(end, quat), size=ball, color=color))
-            elif kind == mujoco.mjtGeom.mjGEOM_MESH:
-                mesh = int(m.geom_dataid[g])
-                v0, nv = int(m.mesh_vertadr[mesh]), int(m.mesh_vertnum[mesh])
-                f0, nf = int(m.mesh_faceadr[mesh]), int(m.mesh_facenum[mesh])
-                points = [Point3(x=x, y=y, z=z) for x, y, z in m.mesh_vert[v0 : v0 + nv].astype(float).tolist()]
-                indices = m.mesh_face[f0 : f0 + nf].astype(np.uint32).ravel().tolist()
-                out["triangles"].append(
-                    TriangleListPrimitive(pose=_pose(pos, quat), points=points, indices=indices, color=color)
-                )
-        return out
-
-    def link_entities(self, traj: str, ns: int, rgb: tuple[int, int, int]) -> list[SceneEntity]:
-        """One entity per moving body with geoms, on that trajectory's body frames."""
-        return [
-            SceneEntity(
-                timestamp=_timestamp(ns),
-                frame_id=f"{traj}/{self.bodies[body]}",
-                id=f"{traj}/{self.bodies[body]}",
-                frame_locked=True,  # moves with its frame at every later transform
-                **self._primitives(geoms, rgb),
-            )
-            for body, geoms in sorted(self.geoms.items())
-            if body != 0
-        ]
-
-    def base_entity(self, ns: int) -> SceneEntity | None:
-        """The world body's geoms (the base) in the world frame, in their model colours."""
-        if 0 not in self.geoms:
-            return None
-        primitives = self._primitives(self.geoms[0], None)
-        return SceneEntity(timestamp=_timestamp(ns), frame_id=WORLD_FRAME, id="base", **primitives)
-
-
-_DRAWN = {
-    int(k)
-    for k in (
-        mujoco.mjtGeom.mjGEOM_BOX,
-        mujoco.mjtGeom.mjGEOM_SPHERE,
-        mujoco.mjtGeom.mjGEOM_ELLIPSOID,
-        mujoco.mjtGeom.mjGEOM_CYLINDER,
-        mujoco.mjtGeom.mjGEOM_CAPSULE,
-        mujoco.mjtGeom.mjGEOM_MESH,
-    )
-}
-
-
-def _vector(v: np.ndarray) -> Vector3:
-    x, y, z = (float(c) for c in v)
-    return Vector3(x=x, y=y, z=z)
 
 
 class _FrameTree:

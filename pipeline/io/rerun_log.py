@@ -10,7 +10,11 @@ static. Entity paths (each part escaped with :func:`rerun.escape_entity_path_par
   ``Mesh3D`` with MuJoCo's compiled vertices and faces under a static ``Transform3D``), with the
   model's sizes and poses, in the trajectory's colour (:mod:`pipeline.io.viewing`), so that
   overlaid arms are told apart; geoms are drawn as MuJoCo's viewer draws them by default
-  (groups 0-2, not fully transparent), a plane (a floor) is left to the view's grid.
+  (groups 0-2, not fully transparent), a plane (a floor) is left to the view's grid. A URDF's
+  COLLADA meshes arrive converted (:mod:`pipeline.model.meshes`), as mesh geoms.
+- ``/<traj>/arm/<body>/capsule<k>``: for a body with mass and no visible geometry, static
+  ``Capsules3D`` from its origin to each child's origin (``Ellipsoids3D``, a sphere, where it
+  has no child), in the trajectory's colour (:func:`pipeline.io.viewing.stand_ins`).
 - ``/base/<geom>``: the world body's geoms (the arm's base), once, in their model colours.
 - ``/<traj>/ee_path``: static ``LineStrips3D``, the end-effector path, in the trajectory's colour.
 - ``/stations``: static ``Points3D``, the end-effector point at the start and the end.
@@ -45,7 +49,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from pipeline.errors import one_line
-from pipeline.io.viewing import ANALYTIC, framing, trajectory_colors, visible_geom
+from pipeline.io.viewing import ANALYTIC, StandIn, framing, stand_ins, trajectory_colors, visible_geom
 from pipeline.model.kinematics import body_names, link_frames
 from pipeline.model.robot import Robot
 from pipeline.trajectory import Trajectory, check_trajectories
@@ -55,6 +59,8 @@ from pipeline.version import __version__
 APPLICATION_ID = "pipeline"
 TIMELINE = "time"
 BASE = "base"  # entity of the world body's geoms
+STAND_IN = "capsule"  # /<traj>/arm/<body>/capsule<k>: a stand-in for a body without geometry
+_STAND_IN_RGBA = [128, 128, 128, 255]  # the model colour of a stand-in (a trajectory's replaces it)
 STATIONS = "stations"
 PLAYBACK_SPEED = 0.25  # a motion of half a second plays over two seconds
 _EE_PATH_RADIUS = 0.005  # metres: visible next to 0.03-0.04 m link capsules
@@ -67,8 +73,36 @@ _VIEWER_FOV_DEG = 55.0  # the 3D view's vertical field of view
 _LEGEND_ROOM = 0.5  # the time axis runs on past the end by this fraction of T: the legend's place
 
 
-RRD_FLOOR = 4 * 2**20  # bytes: the blueprint, the text document and the meshes, generously
-RRD_BYTES_PER_VALUE = 64  # bytes per logged value and sample, with Arrow's framing
+# The size of a recording, measured (rerun-sdk 0.46.1) on 72 files: 12 arms (2 to 7 joints, 2 to
+# 13 bodies, up to 1.8e5 mesh vertices and faces: the UR10's and Kinova's COLLADA meshes), 1 to 4
+# trajectories of 401 to 20001 samples, some with analytic torques; random torques, which do not
+# compress, so that real motions come out smaller. Fitted by least squares on relative error:
+#   bytes = 128 kB + per trajectory and body (8 kB + 40 B per sample)
+#           + per plotted series (8 kB + 20 B per sample) + 9 B per mesh vertex and face per trajectory
+# within -13 % / +14 % of every file (a 2-joint arm's 401 samples: 224 kB; a 7-joint arm's 4 x 401
+# samples: 1.59 MB). The room asked for is RRD_MARGIN times that (1.3 to 1.7 times each measured
+# file): it must not refuse a recording that fits (the old rule asked 10 to 20 times the file),
+# nor let one start that cannot finish (on a full disk the SDK blocks for ever).
+RRD_FLOOR = 128_000  # bytes: the blueprint, the view coordinates, the stations
+RRD_PER_ENTITY = 8_000  # bytes per body of a trajectory, and per plotted series (a joint's angle or torque)
+RRD_PER_BODY_SAMPLE = 40  # bytes of a body's transform per sample (translation, quaternion, time)
+RRD_PER_SERIES_SAMPLE = 20  # bytes of a scalar per sample (value, time)
+RRD_PER_MESH_ELEMENT = 9  # bytes per mesh vertex and face, per trajectory (each arm carries its meshes)
+RRD_MARGIN = 1.5
+
+
+def rrd_bytes(robot: Robot, trajectories: list[Trajectory], document: str = "") -> float:
+    """The room :func:`write_rrd` asks for on the disk (bytes): the measured rule above, times
+    :data:`RRD_MARGIN`, plus the experiment's text document."""
+    bodies = robot.model.nbody - 1  # every body but the world has a transform per sample
+    size = float(RRD_FLOOR)
+    for traj in trajectories:
+        samples = len(traj.t)
+        series = len(traj.joint_names) * (3 if traj.tau_analytic is not None else 2)
+        size += bodies * (RRD_PER_ENTITY + RRD_PER_BODY_SAMPLE * samples)
+        size += series * (RRD_PER_ENTITY + RRD_PER_SERIES_SAMPLE * samples)
+        size += RRD_PER_MESH_ELEMENT * (robot.model.nmeshvert + robot.model.nmeshface)
+    return RRD_MARGIN * size + len(document.encode())
 
 
 def write_rrd(
@@ -110,11 +144,9 @@ def write_rrd(
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=uuid.uuid4())
     if not rr.is_enabled(rec):
         raise RuntimeError(f"{path}: Rerun logging is disabled (environment variable RERUN=off)")
-    # an upper estimate of the file (transforms, scalars and points per sample, the meshes once;
-    # the Panda's 3.4 MB recording is estimated at 11 MiB): on a full disk the SDK's file sink
-    # would block for ever
-    samples = sum(len(traj.t) for traj in trajectories)
-    need = RRD_FLOOR + RRD_BYTES_PER_VALUE * samples * (3 * robot.n + 10)
+    # room for the file first (rrd_bytes: measured, with a margin): on a full disk the SDK's file
+    # sink would block for ever
+    need = rrd_bytes(robot, trajectories, document)
     require_room(path, need, "the Rerun recording")
 
     def record(tmp: Path) -> None:
@@ -345,7 +377,38 @@ def _geometry(robot: Robot) -> dict[str, list[tuple[str, list[Any]]]]:
             warnings.warn(f"{robot.path}: geom {name!r} is a {kind}, which is not drawn", stacklevel=3)
             continue
         out.setdefault(bodies[int(m.geom_bodyid[g])], []).append((name, parts))
+    # bodies with mass and nothing to draw: capsules between the joint frames (not MuJoCo geoms;
+    # only visible geoms are logged, so these names meet none of a body's own)
+    for body, capsules in stand_ins(m).items():
+        for k, capsule in enumerate(capsules):
+            out.setdefault(bodies[body], []).append((f"{STAND_IN}{k}", [_Colored(_STAND_IN_RGBA, _stand_in(capsule))]))
     return out
+
+
+def _stand_in(capsule: StandIn) -> Any:
+    """A stand-in capsule (or sphere) as a Rerun archetype, in its body's frame."""
+    q = capsule.quat
+    xyzw = [q[1], q[2], q[3], q[0]]
+    if capsule.sphere:
+
+        def make(c, fill):
+            return rr.Ellipsoids3D(
+                half_sizes=[[capsule.radius] * 3], centers=[capsule.start], colors=[c], fill_mode=fill
+            )
+
+    else:
+
+        def make(c, fill):  # Rerun's capsule starts at its translation and runs along its +z
+            return rr.Capsules3D(
+                lengths=[2 * capsule.half_length],
+                radii=[capsule.radius],
+                translations=[capsule.start],
+                quaternions=[xyzw],
+                colors=[c],
+                fill_mode=fill,
+            )
+
+    return make
 
 
 def _archetypes(m: mujoco.MjModel, g: int, rgba: list[int]) -> list[Any] | None:

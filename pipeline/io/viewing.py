@@ -1,5 +1,6 @@
-"""What the viewers share: one colour per trajectory, which geoms are drawn, and the camera that
-frames a scene (the Rerun recording, the MCAP file and its Foxglove layout all use them).
+"""What the viewers share: one colour per trajectory, which geoms are drawn, the capsules that
+stand in for bodies without geometry, and the camera that frames a scene (the Rerun recording,
+the MCAP file and its Foxglove layout all use them).
 
 The hues are matplotlib's ``tab10`` (distinct for most colour-blind readers). The trajectories the
 commands write have fixed colours; any other name takes the next unused fallback hue, so the
@@ -16,6 +17,7 @@ import numpy as np
 
 from pipeline.model.kinematics import link_frames
 from pipeline.model.robot import Robot
+from pipeline.model.sources import VISIBLE_GROUPS
 from pipeline.trajectory import Trajectory
 
 RGB = tuple[int, int, int]
@@ -54,12 +56,70 @@ def hex_color(rgb: RGB) -> str:
     return "#{:02x}{:02x}{:02x}".format(*rgb)
 
 
-VISIBLE_GROUPS = 3  # MuJoCo's viewer shows geom groups 0-2 by default (3-5: collision meshes and the like)
-
-
 def visible_geom(m: mujoco.MjModel, g: int) -> bool:
-    """Whether MuJoCo's viewer draws geom ``g`` by default (and so do the recordings)."""
+    """Whether MuJoCo's viewer draws geom ``g`` by default (groups 0-2: :data:`VISIBLE_GROUPS`;
+    3-5 hold collision meshes and the like), and so do the recordings."""
     return bool(m.geom_rgba[g][3] > 0 and m.geom_group[g] < VISIBLE_GROUPS)
+
+
+@dataclass(frozen=True)
+class StandIn:
+    """A capsule from ``start`` to ``end`` (a sphere about ``start`` where they meet), in the frame
+    of a body that has no geometry to draw, so that the arm is still seen (not a MuJoCo geom: it
+    has no mass and no part in the dynamics)."""
+
+    start: np.ndarray
+    end: np.ndarray
+    radius: float
+
+    @property
+    def sphere(self) -> bool:
+        return bool(np.linalg.norm(self.end - self.start) <= _STAND_IN_MIN_LENGTH)
+
+    @property
+    def half_length(self) -> float:
+        return float(np.linalg.norm(self.end - self.start)) / 2
+
+    @property
+    def center(self) -> np.ndarray:
+        return (self.start + self.end) / 2
+
+    @property
+    def quat(self) -> np.ndarray:
+        """The rotation (wxyz) that turns +z onto the capsule's axis, from ``start`` to ``end``."""
+        if self.sphere:
+            return np.array([1.0, 0.0, 0.0, 0.0])
+        q = np.zeros(4)
+        mujoco.mju_quatZ2Vec(q, np.asarray(self.end - self.start, dtype=float))
+        return q
+
+
+_STAND_IN_MIN_LENGTH = 1e-6  # metres: a child this close to its parent's origin makes no capsule
+_STAND_IN_RADIUS = (0.025, 0.004, 0.04)  # fraction of the arm's size at its reference pose, floor, cap (m)
+
+
+def stand_ins(m: mujoco.MjModel) -> dict[int, list[StandIn]]:
+    """Capsules for the bodies with mass and no visible geometry (:func:`visible_geom`; the model's
+    notes name them, :func:`pipeline.model.sources.bare_bodies`): body id -> capsules in its frame,
+    one from its origin to each child's origin, a sphere at its origin where it has no child (or
+    every child sits there). The radius follows the arm's size at its reference pose."""
+    shown = {int(m.geom_bodyid[g]) for g in range(m.ngeom) if visible_geom(m, g)}
+    bare = [b for b in range(1, m.nbody) if b not in shown and m.body_mass[b] > 0]
+    if not bare:
+        return {}
+    d = mujoco.MjData(m)
+    mujoco.mj_kinematics(m, d)
+    origins = d.xpos[1:]
+    size = float(np.linalg.norm(origins.max(axis=0) - origins.min(axis=0)))
+    fraction, floor, cap = _STAND_IN_RADIUS
+    radius = min(max(fraction * size, floor), cap)
+    out: dict[int, list[StandIn]] = {}
+    for b in bare:
+        children = [c for c in range(b + 1, m.nbody) if m.body_parentid[c] == b]
+        ends = [np.array(m.body_pos[c], dtype=float) for c in children]
+        segments = [StandIn(np.zeros(3), e, radius) for e in ends if np.linalg.norm(e) > _STAND_IN_MIN_LENGTH]
+        out[b] = segments or [StandIn(np.zeros(3), np.zeros(3), radius)]
+    return out
 
 
 @dataclass(frozen=True)

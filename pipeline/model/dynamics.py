@@ -30,6 +30,7 @@ import mujoco
 import numpy as np
 
 from pipeline.errors import InputError
+from pipeline.model import friction
 from pipeline.model.robot import Robot
 
 # Real central step for second derivatives from exact first ones (truncation error ~1e-10 relative).
@@ -105,18 +106,30 @@ class CompiledDynamics:
     compiled library is cached on disk by its source).
     """
 
-    def __init__(self, name: str, n: int, key: str, torque_fn: Callable[[list, list, list], object]):
+    def __init__(
+        self,
+        name: str,
+        n: int,
+        key: str,
+        torque_fn: Callable[[list, list, list], object],
+        coulomb: np.ndarray | None = None,
+        label: str | None = None,
+    ):
         self.name = name
         self.n = n
         self.key = key
+        self.label = label  # the model file, for the first compile's notice
         self._torque_fn = torque_fn
+        # the joints' dry friction f_c (N m; N), whose smooth sgn the torques include: the
+        # quadrature refines where a joint with friction reverses (pipeline.solvers.settling)
+        self.coulomb = np.zeros(n) if coulomb is None else np.asarray(coulomb, dtype=float)
 
     @property
     def kernels(self):
         if self.key not in _KERNELS:
             from pipeline.model.kernels import Kernels
 
-            _KERNELS[self.key] = Kernels(self.key, self.n, self._torque_fn)
+            _KERNELS[self.key] = Kernels(self.key, self.n, self._torque_fn, label=self.label)
         return _KERNELS[self.key]
 
     @property
@@ -155,7 +168,7 @@ def rnea_dynamics(robot: Robot) -> CompiledDynamics:
     def torque(q, qd, qdd):
         return ca.vertsplit(fn(ca.vertcat(*q), ca.vertcat(*qd), ca.vertcat(*qdd)))
 
-    return CompiledDynamics("rnea (compiled)", robot.n, key, torque)
+    return CompiledDynamics("rnea (compiled)", robot.n, key, torque, friction.coulomb(robot.model), robot.path.name)
 
 
 def unconstrained_copy(model: mujoco.MjModel) -> mujoco.MjModel:
@@ -169,7 +182,9 @@ def unconstrained_copy(model: mujoco.MjModel) -> mujoco.MjModel:
 
 class MujocoDynamics:
     """MuJoCo's recursive Newton-Euler inverse dynamics (``mj_inverse``) for any arm, on the
-    model without its constraint forces (:func:`unconstrained_copy`)."""
+    model without its constraint forces (:func:`unconstrained_copy`), plus the joints' dry
+    friction as the smooth Coulomb torque of :mod:`pipeline.model.friction` (MuJoCo's own is a
+    constraint force, which the copy leaves out)."""
 
     name = "mujoco"
 
@@ -179,6 +194,8 @@ class MujocoDynamics:
         self._m = unconstrained_copy(robot.model)
         self._d = mujoco.MjData(self._m)  # private data: never disturbs a simulation
         self._M = np.zeros((self._m.nv, self._m.nv))
+        self.coulomb = friction.coulomb(robot.model)
+        self._coulomb = self.coulomb[:, None]
 
     def torque(self, q, qd, qdd):
         shape = np.shape(q)
@@ -191,6 +208,8 @@ class MujocoDynamics:
             d.qacc[:] = qdd[:, k]
             mujoco.mj_inverse(m, d)
             tau[:, k] = d.qfrc_inverse
+        if np.any(self._coulomb):
+            tau += friction.torque(self._coulomb, qd)
         return tau.reshape(shape)
 
     def jacobian(self, q, qd, qdd):

@@ -67,8 +67,9 @@ def _check_code(code: int, what: str) -> None:
 class Kernels:
     """Torques, first derivatives and contracted second derivatives over many samples."""
 
-    def __init__(self, name: str, n: int, torque: TorqueFn, compile_c: bool = True):
+    def __init__(self, name: str, n: int, torque: TorqueFn, compile_c: bool = True, label: str | None = None):
         self.n = n
+        self.label = label  # the model's file name, for the first compile's notice
         nz = 3 * n
         z = ca.SX.sym("z", nz)
         lam = ca.SX.sym("lam", n)
@@ -119,7 +120,9 @@ class Kernels:
     def _build_library(self, name: str) -> ctypes.CDLL | None:
         if native.require_compiler(_FALLBACK) is None:  # before generating code none can compile
             return None
-        lib = native.load(self.recipe(name), "the compiled dynamics kernels", _FALLBACK)
+        # a first compile logs its notice (the command line names the model and shows it)
+        notice = f"the dynamics kernels of {self.label or f'a {self.n}-joint model'}"
+        lib = native.load(self.recipe(name), "the compiled dynamics kernels", _FALLBACK, notice)
         if lib is None:
             return None
         p = ctypes.POINTER(ctypes.c_double)

@@ -4,14 +4,17 @@
 
 * ``inverse_dynamics(q, qd, qdd) -> tau``: the recursive Newton-Euler algorithm (RNEA) over the
   model's body tree, serial or branched, plus the joints' linear passive terms (armature,
-  damping, stiffness) and gravity compensation exactly as ``mj_inverse`` adds them;
+  damping, stiffness) and gravity compensation exactly as ``mj_inverse`` adds them, and the
+  joints' dry friction as a smooth Coulomb torque (:mod:`pipeline.model.friction`);
 * ``energy(q, qd) -> E``: kinetic plus potential energy (gravity and joint springs), and
-  ``dissipation(qd) -> P``: the power the joint dampers absorb. By the work-energy theorem
-  ``int_0^T tau . qd dt = E(T) - E(0) + int_0^T P dt`` for every motion (the energy objective).
+  ``dissipation(qd) -> P``: the power the joint dampers and dry friction absorb. By the
+  work-energy theorem ``int_0^T tau . qd dt = E(T) - E(0) + int_0^T P dt`` for every motion (the
+  energy objective).
 
 Every number is read from the compiled model (``body_pos``, ``body_quat``, ``jnt_axis``,
 ``jnt_pos``, ``qpos0``, ``body_ipos``, ``body_iquat``, ``body_inertia``, ``body_mass``,
-``opt.gravity``, ``dof_armature``, ``dof_damping``, ``jnt_stiffness``, ``qpos_spring``). Being
+``opt.gravity``, ``dof_armature``, ``dof_damping``, ``dof_frictionloss``, ``jnt_stiffness``,
+``qpos_spring``). Being
 symbolic, the functions give the collocation NLP (:mod:`pipeline.solvers.collocation`) exact first and
 second derivatives by AD.
 
@@ -27,9 +30,10 @@ upward acceleration of the world (``a_0 = -g``).
 Gravity compensation (``gravcomp`` of a body's weight carried by a passive force at its centre of
 mass) is included as ``mj_inverse`` includes it. Joint ranges are not refused: their constraint
 forces act only on a motion that leaves them. Anything else ``mj_inverse`` would add beyond
-rigid-body dynamics and those terms (contacts while enabled, friction loss, equality
-constraints, tendons, gravity compensation through the actuators, fluid forces, nonlinear or
-plastic springs and dampers, discrete-time inverse) is refused rather than ignored.
+rigid-body dynamics and those terms (contacts while enabled, equality constraints, tendons,
+gravity compensation through the actuators, fluid forces, nonlinear or plastic springs and
+dampers, discrete-time inverse) is refused rather than ignored, naming the attribute of the
+model's own format (MJCF or URDF) to change.
 """
 
 from __future__ import annotations
@@ -42,6 +46,7 @@ import mujoco
 import numpy as np
 
 from pipeline.errors import InputError
+from pipeline.model import friction
 from pipeline.model.robot import Robot
 
 _HINGE = int(mujoco.mjtJoint.mjJNT_HINGE)
@@ -83,6 +88,7 @@ def model_fingerprint(robot: Robot) -> str:
         "jnt_stiffness",
         "dof_damping",
         "dof_armature",
+        "dof_frictionloss",
         "body_gravcomp",
         "jnt_actgravcomp",
     ):
@@ -111,18 +117,18 @@ def check_supported(robot: Robot) -> None:
         raise InputError(f"{where}: only hinge and slide joints (one coordinate each) are supported")
     problems = []
     # joint ranges are not refused: a range's constraint force acts only on a motion that leaves
-    # it, and motions are kept within ranges (the limits) or checked against them
-    lossy = [robot.joint_names[int(m.dof_jntid[d])] for d in range(m.nv) if m.dof_frictionloss[d] > 0]
-    if not off(D.mjDSBL_CONSTRAINT, D.mjDSBL_FRICTIONLOSS) and lossy:
-        problems.append(
-            f'friction loss (dry friction) at joint {lossy[0]!r}, which is not smooth; set frictionloss="0" '
-            "(Coulomb friction of a drive belongs in the task's [actuators] table)"
-        )
+    # it, and motions are kept within ranges (the limits) or checked against them; dry friction
+    # is part of the dynamics (pipeline.model.friction)
+    urdf = robot.source_kind == "urdf"
     if not off(D.mjDSBL_CONSTRAINT, D.mjDSBL_EQUALITY) and m.neq:
         problems.append("equality constraints")
     collidable = m.npair or np.any(m.geom_contype) or np.any(m.geom_conaffinity)
     if not off(D.mjDSBL_CONSTRAINT, D.mjDSBL_CONTACT) and collidable:
-        problems.append("contacts (set contype = conaffinity = 0 or disable the contact flag)")
+        problems.append(
+            "contacts (MuJoCo's URDF compiler made collision geoms of the links' <collision> elements)"
+            if urdf
+            else "contacts (set contype = conaffinity = 0 or disable the contact flag)"
+        )
     if m.ntendon:
         problems.append("tendons")
     if np.any(m.jnt_actgravcomp) and np.any(m.body_gravcomp):
@@ -273,8 +279,13 @@ def build_arm_functions(robot: Robot) -> ArmFunctions:
 
     springs = not flags & int(D.mjDSBL_SPRING)
     dampers = not flags & int(D.mjDSBL_DAMPER)
+    f_c = friction.coulomb(m)
     dissipation = ca.SX(0.0)
     for j in range(n):
+        if f_c[j]:  # dry friction opposes the motion: the actuator supplies it (smooth sgn)
+            loss = friction.torque(f_c[j], qd[j], ca)
+            tau[j] = tau[j] + loss
+            dissipation = dissipation + loss * qd[j]
         dof = int(m.jnt_dofadr[j])
         # mj_inverse subtracts the passive forces -k (q - q_spring) - d qd: the actuator supplies them
         armature = float(m.dof_armature[dof])

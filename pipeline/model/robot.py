@@ -2,15 +2,16 @@
 
 A :class:`Robot` is one compiled model (``mujoco.MjModel``) and a ``dm_control.mujoco.Physics``
 on it (named access, simulator warnings as errors), with the joints in model order and the
-end-effector point the standard motion, the logs and the figures follow. Nothing here knows
-about motion programs or any particular arm.
+end-effector point the standard motion, the logs and the figures follow (nothing here knows
+about motion programs or any particular arm).
 
-The end-effector point (:class:`EndEffector`) is a site or a body (a body's point may carry an
-offset in the body frame). It is, in order: the one the caller names; a site or body whose name
-says it is an end effector (:data:`END_EFFECTOR_NAMES`, sites first); otherwise there is none,
-and anything that needs one refuses with a message that lists the candidates. Every consumer
-reads it as (body id, point in the body frame, orientation in the body frame), so sites and
-bodies are one case.
+The end-effector point (:class:`EndEffector`, a site or a body with an offset) is, in order: the
+one the caller names; a site or body named like one (:data:`END_EFFECTOR_NAMES`, sites first:
+Menagerie's ``attachment_site``, ``pinch_site``; ROS's ``tool0``, ``*_ee_link``, ``*tool_link``,
+``link_eef``, ``*_end_effector``); a hand (:data:`HAND_NAMES`, most distal first); a ``*_site``
+on the most distal body; last, the most distal body of the optimised chain (its centre of mass
+where its origin lies on its own hinge's axis, as a URDF link's does), with a note. Consumers
+read it as (body id, point and orientation in the body frame): sites and bodies are one case.
 """
 
 from __future__ import annotations
@@ -33,10 +34,9 @@ from pipeline.errors import InputError, quote
 
 JOINT_KINDS = {int(mujoco.mjtJoint.mjJNT_HINGE): "hinge", int(mujoco.mjtJoint.mjJNT_SLIDE): "slide"}
 
-# Names that mark an end effector. A site or body whose name equals one of these (case-insensitive),
-# or ends with "_" plus one of them, is taken when the task names none: first the tool names, in
-# this order (sites before bodies); then the hand names, the most distal match first (a reacher's
-# fingertip, not the link it sits on).
+# Names that mark an end effector (equal, case-insensitive, or ending in "_" plus one), taken when
+# the task names none: the tool names in this order, sites first; then the hand names, the most
+# distal match first (a reacher's fingertip, not the link it sits on).
 END_EFFECTOR_NAMES = (
     "end_effector",
     "ee",
@@ -46,10 +46,14 @@ END_EFFECTOR_NAMES = (
     "tool",
     "ee_link",
     "attachment_site",
+    "pinch_site",
     "attachment",
     "flange",
+    "tool_link",
+    "link_eef",
+    "end_effector_link",
 )
-HAND_NAMES = ("gripper", "hand", "fingertip", "finger", "tip")
+HAND_NAMES = ("gripper", "gripper_link", "hand", "fingertip", "finger", "tip")
 
 
 @dataclass(frozen=True)
@@ -105,8 +109,12 @@ class Robot:
 
     @cached_property
     def end_effector(self) -> EndEffector | None:
-        """The end-effector point, or None when the model has no element that names one."""
-        return find_end_effector(self.model, self.end_effector_request, self.end_effector_offset, str(self.path))
+        """The end-effector point (None only for a model whose joints move no body); where no
+        element is named like one, the most distal body, with a note saying so."""
+        ee = find_end_effector(self.model, self.end_effector_request, self.end_effector_offset, str(self.path))
+        if ee is not None and "most distal" in ee.how:
+            self.notes.append(f'end effector: {ee.describe()}; name another with end_effector = "NAME" in the task')
+        return ee
 
     def require_end_effector(self, purpose: str) -> EndEffector:
         """The end-effector point, or an :class:`InputError` that lists the candidates."""
@@ -144,6 +152,23 @@ def end_effector_candidates(m: mujoco.MjModel) -> list[str]:
 def _matches(name: str, key: str) -> bool:
     low = name.lower()
     return low == key or low.endswith("_" + key) or low.endswith("/" + key)
+
+
+def _depth(m: mujoco.MjModel, b: int) -> int:
+    return 0 if b == 0 else 1 + _depth(m, int(m.body_parentid[b]))
+
+
+def _moved(m: mujoco.MjModel) -> list[int]:
+    """The bodies the model's joints move (a joint's body and everything below it)."""
+    return [b for b in range(1, m.nbody) if any(m.body_jntnum[a] for a in _ancestry(m, b))]
+
+
+def _ancestry(m: mujoco.MjModel, b: int) -> list[int]:
+    out = []
+    while b > 0:
+        out.append(b)
+        b = int(m.body_parentid[b])
+    return out
 
 
 def find_end_effector(
@@ -188,7 +213,7 @@ def find_end_effector(
                 return body(bid, "found by its name")
 
     def depth(b: int) -> int:
-        return 0 if b == 0 else 1 + depth(int(m.body_parentid[b]))
+        return _depth(m, b)
 
     hands = [
         (depth(int(m.site_bodyid[sid])), 1, -rank, sid, "site")
@@ -204,6 +229,49 @@ def find_end_effector(
     if hands:
         *_, index, kind = max(hands)
         return site(index, "found by its name") if kind == "site" else body(index, "found by its name")
+    moved = _moved(m)
+    if not moved:
+        return None
+    # the last resort: the most distal body the joints move (deepest, then the last defined)
+    distal = max(moved, key=lambda b: (depth(b), b))
+    named = [
+        sid for sid, name in enumerate(sites) if name.lower().endswith("_site") and int(m.site_bodyid[sid]) == distal
+    ]
+    if named:
+        return site(named[0], "a *_site on the most distal body (no element is named like an end effector)")
+    unnamed = "no element is named like an end effector"
+    on_axis = _hinge_through_origin(m, distal)
+    if on_axis is not None and offset is None:
+        # the body's origin on its own hinge's axis (a URDF link's frame is its joint's): that
+        # joint would not move the point, and a planar arm's straight line would be singular
+        # everywhere; its centre of mass moves with every joint above it
+        com = m.body_ipos[distal].copy()
+        if np.linalg.norm(_off_axis(m, on_axis, com)) > AXIS_TOLERANCE:
+            name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, distal)
+            how = (
+                f"the centre of mass of the most distal body of the chain ({unnamed}; its origin lies on "
+                f"the axis of its joint {mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, on_axis)!r})"
+            )
+            return EndEffector("body", name, distal, com, identity, how)
+    return body(distal, f"the most distal body of the chain ({unnamed})")
+
+
+AXIS_TOLERANCE = 1e-6  # m: a point this close to a hinge's axis does not move with the hinge
+
+
+def _off_axis(m: mujoco.MjModel, j: int, point: np.ndarray) -> np.ndarray:
+    """The part of ``point`` (in the frame of joint ``j``'s body) off the joint's axis line."""
+    r = np.asarray(point, dtype=float) - m.jnt_pos[j]
+    axis = m.jnt_axis[j] / np.linalg.norm(m.jnt_axis[j])
+    return r - axis * float(axis @ r)
+
+
+def _hinge_through_origin(m: mujoco.MjModel, b: int) -> int | None:
+    """The last hinge of body ``b`` whose axis passes through the body's origin, or None."""
+    hinge = int(mujoco.mjtJoint.mjJNT_HINGE)
+    for j in reversed(range(int(m.body_jntadr[b]), int(m.body_jntadr[b]) + int(m.body_jntnum[b]))):
+        if int(m.jnt_type[j]) == hinge and np.linalg.norm(_off_axis(m, j, np.zeros(3))) <= AXIS_TOLERANCE:
+            return j
     return None
 
 
@@ -287,8 +355,8 @@ def _freeze(spec: mujoco.MjSpec, model: mujoco.MjModel, frozen: dict[str, float]
     for eq in list(spec.equalities):
         if eq.type == mujoco.mjtEq.mjEQ_JOINT and (eq.name1 in frozen or eq.name2 in frozen):
             spec.delete(eq)
-    # per-joint numerics (drive_*, joint_*_limit: one value per joint, in the model's order) keep
-    # the values of the joints that stay, so they still line up with the joints
+    notes += _drop_tendons_of(spec, model, frozen, where)
+    # per-joint numerics (drive_*, joint_*_limit) keep the values of the joints that stay, in order
     names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) for j in range(model.njnt)]
     kept = [j for j, name in enumerate(names) if name not in frozen]
     for num in spec.numerics:
@@ -300,6 +368,46 @@ def _freeze(spec: mujoco.MjSpec, model: mujoco.MjModel, frozen: dict[str, float]
 
 
 PER_JOINT_NUMERICS = ("drive_", "joint_")  # custom numerics with one value per joint
+
+
+def _drop_tendons_of(spec: mujoco.MjSpec, model: mujoco.MjModel, frozen: dict[str, float], where: str) -> list[str]:
+    """Delete the tendons that wrap frozen joints only (a hand's coupling, once the hand is
+    frozen), with the actuators and equalities that use them; refuse (one line, naming it) a
+    tendon that couples a frozen joint with one that moves: deleting it would change the moving
+    joints' dynamics, keeping it would reference a joint that is gone."""
+    notes = []
+    joint_wrap = int(mujoco.mjtWrap.mjWRAP_JOINT)
+    gone = []
+    for t, tendon in enumerate(list(spec.tendons)):
+        wraps = range(int(model.tendon_adr[t]), int(model.tendon_adr[t]) + int(model.tendon_num[t]))
+        joints = [
+            mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, int(model.wrap_objid[w]))
+            for w in wraps
+            if int(model.wrap_type[w]) == joint_wrap
+        ]
+        held = [j for j in joints if j in frozen]
+        if not held:
+            continue
+        moving = [j for j in joints if j not in frozen]
+        name = tendon.name or f"tendon {t}"
+        if moving or len(joints) < len(wraps):
+            raise InputError(
+                f"{where}: tendon {name!r} couples the frozen joint {held[0]!r} with "
+                f"{('the optimised joint ' + repr(moving[0])) if moving else 'the moving bodies'}: "
+                "optimise that joint too, or leave the tendon's joints all out"
+            )
+        gone.append(name)
+        spec.delete(tendon)
+    for act in list(spec.actuators):
+        if act.trntype == mujoco.mjtTrn.mjTRN_TENDON and act.target in gone:
+            notes.append(f"actuator {act.name!r} removed: its tendon {act.target!r} wrapped frozen joints only")
+            spec.delete(act)
+    for eq in list(spec.equalities):
+        if eq.type == mujoco.mjtEq.mjEQ_TENDON and (eq.name1 in gone or eq.name2 in gone):
+            spec.delete(eq)
+    if gone:
+        notes.append(f"tendon(s) {', '.join(map(repr, gone))} removed: they wrapped frozen joints only")
+    return notes
 
 
 def _add_motors(spec: mujoco.MjSpec, joints: list[str]) -> None:

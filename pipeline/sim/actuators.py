@@ -211,7 +211,11 @@ class Saturation:
 
 
 class _SaturationLog:
-    """Collects, per actuator and limit, when and by how much a control or force was beyond it."""
+    """Collects, per actuator and limit, when and by how much a control or force was beyond it.
+
+    :meth:`check` runs every step of a replay: the limits are kept as bounds (infinite where there
+    is none) so that a step within them costs a few array operations, and only an excess is
+    looked at actuator by actuator."""
 
     def __init__(self, acts: ActuatorMap, joint_names: tuple[str, ...]):
         self.acts = acts
@@ -219,9 +223,16 @@ class _SaturationLog:
         self.events: dict[tuple[str, str], Saturation] = {}
         self.active = bool(np.any(acts.ctrl_limited) or np.any(acts.force_limited) or np.any(acts.joint_limited))
 
-    @staticmethod
-    def _excess(x: np.ndarray, lo_hi: np.ndarray) -> np.ndarray:
-        return np.maximum(lo_hi[:, 0] - x, 0.0) + np.maximum(x - lo_hi[:, 1], 0.0)
+        def bounds(limited: np.ndarray, lo_hi: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+            if not np.any(limited):
+                return None
+            return np.where(limited, lo_hi[:, 0], -np.inf), np.where(limited, lo_hi[:, 1], np.inf)
+
+        self._ctrl = bounds(acts.ctrl_limited, acts.ctrl_range)
+        self._force = bounds(acts.force_limited, acts.force_range)
+        self._joint = bounds(acts.joint_limited, acts.joint_range)
+        self._to_joints = np.zeros((len(joint_names), len(acts.names)))  # joint force = this @ f
+        self._to_joints[acts.dof, np.arange(len(acts.names))] = acts.gear
 
     def _note(self, who: str, limit: str, t: float, amount: float) -> None:
         key = (who, limit)
@@ -233,22 +244,24 @@ class _SaturationLog:
         if amount > e.worst_excess:
             e.worst_excess, e.worst_time = amount, t
 
+    def _beyond(self, x: np.ndarray, b: tuple[np.ndarray, np.ndarray], names: tuple[str, ...], limit: str, t: float):
+        """Note every entry of ``x`` beyond its bounds ``b``; return ``x`` clipped to them."""
+        lo, hi = b
+        clipped = np.minimum(np.maximum(x, lo), hi)
+        excess = np.abs(x - clipped)
+        if excess.any():
+            for i in np.nonzero(excess > 0)[0]:
+                self._note(names[i], limit, t, float(excess[i]))
+        return clipped
+
     def check(self, t: float, ctrl: np.ndarray, q: np.ndarray, qd: np.ndarray) -> None:
         a = self.acts
-        c = np.where(a.ctrl_limited, np.clip(ctrl, a.ctrl_range[:, 0], a.ctrl_range[:, 1]), ctrl)
-        for i in np.nonzero(a.ctrl_limited & (self._excess(ctrl, a.ctrl_range) > 0))[0]:
-            self._note(a.names[i], "ctrlrange", t, float(self._excess(ctrl, a.ctrl_range)[i]))
-        f = a.forces(c, q, qd)
-        over = a.force_limited & (self._excess(f, a.force_range) > 0)
-        for i in np.nonzero(over)[0]:
-            self._note(a.names[i], "forcerange", t, float(self._excess(f, a.force_range)[i]))
-        if np.any(a.joint_limited):
-            f = np.where(a.force_limited, np.clip(f, a.force_range[:, 0], a.force_range[:, 1]), f)
-            u = np.zeros(len(self.joint_names))
-            np.add.at(u, a.dof, a.gear * f)
-            excess = np.where(a.joint_limited, self._excess(u, a.joint_range), 0.0)
-            for j in np.nonzero(excess > 0)[0]:
-                self._note(self.joint_names[j], "actuatorfrcrange", t, float(excess[j]))
+        c = ctrl if self._ctrl is None else self._beyond(ctrl, self._ctrl, a.names, "ctrlrange", t)
+        f = a.forces(c, q, qd) if a.state_dependent else a.gain[0] * c + a.bias[0]
+        if self._force is not None:
+            f = self._beyond(f, self._force, a.names, "forcerange", t)
+        if self._joint is not None:
+            self._beyond(self._to_joints @ f, self._joint, self.joint_names, "actuatorfrcrange", t)
 
     def report(self) -> list[Saturation]:
         return sorted(self.events.values(), key=lambda e: e.first_time)

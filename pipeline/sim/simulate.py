@@ -9,11 +9,24 @@ ran), under one of two controllers that decide the generalised force ``u`` each 
   ``ctrl`` over a step, and a held force matches the plan's to second order only if it is the
   midpoint's. Measured on the thesis's three tasks (motors), the drift ``max |q_sim - q_plan|``
   falls by 4.0 per halving of ``h`` and is 5e-7 to 2e-6 rad at the default step, where holding the
-  force of ``t_k`` gives 3e-3 to 1e-2 rad and order 1.
+  force of ``t_k`` gives 3e-3 to 1e-2 rad and order 1. Nothing pulls a motor-driven arm back:
+  an arm that is unstable open loop (light links held up against gravity) amplifies the step's
+  error, and a model with dry friction the difference between the plan's smooth Coulomb torque
+  and MuJoCo's friction loss (:mod:`pipeline.sim.judging`). A servo's control is the set-point
+  that gives the force on the *plan's* state (below), so its own stiffness and damping act on
+  any departure from the plan, as they do on an arm whose controller sends the plan.
 * ``"computed-torque"``: closed loop, the classical law
   ``u = M(q) (qdd_p + Kd (qd_p - qd) + Kp (q_p - q)) + qfrc_bias(q, qd) - qfrc_passive(q, qd)``
   with ``M``, ``qfrc_bias`` and ``qfrc_passive`` from MuJoCo at the simulated state of ``t_k``;
-  subtracting the passive force makes MuJoCo's acceleration exactly the commanded one.
+  subtracting the passive force makes MuJoCo's acceleration exactly the commanded one. On a
+  model with dry friction ``u`` is ``mj_inverse`` of the commanded acceleration at the simulated
+  state on a copy whose only constraint is the joints' friction loss: the exact inverse of
+  MuJoCo's soft friction, which on a light joint saturates only at speed (the xArm7's wrist:
+  7.7 rad/s) and so is not the plan's ``f_c tanh(qd / W)`` (compensating that instead left
+  0.14 rad of tracking error on the xArm7 and 0.073 on the Z1, against 1.4e-4 and 1.1e-4). Its
+  soft force answers the acceleration of the integrator's explicit stage, which the implicit
+  damping then changes: the inverse is taken there (without it, 4.1e-3 rad on the TIAGo's wrist,
+  whose 1 N m s/rad of damping on a light link the friction loss absorbs; 1.1e-4 with it).
 
 The model's actuators produce ``u`` (:class:`ActuatorMap`): each actuator's force is MuJoCo's
 ``gain * ctrl + bias`` with gain and bias affine in its length and velocity (motors of any
@@ -21,8 +34,14 @@ gear, position and velocity servos, general affine actuators), and the joint for
 actuator forces through their joint transmissions (``gear``). The replay solves for the
 actuator forces (least norm when several actuators share a joint) and inverts each one's
 affine law for ``ctrl``. A servo's force changes within a step as the state moves; its ``ctrl``
-is chosen so that the force equals ``u`` at the step's predicted middle (second order, as the
-held motor force). A control outside ``ctrlrange``, or a force outside ``forcerange`` or the
+is chosen so that the force equals ``u`` at the step's middle (second order, as the held motor
+force): on the plan in feedforward (the plan at the midpoint under RK4), at the simulated state
+predicted to the midpoint in computed torque; under implicit(fast), whose servo damping counts
+at the step's end velocity, there instead. Measured on the Menagerie-style arms with their
+joints' friction loss (tests/model/test_arm_list.py's tasks): set-points from the plan keep the
+feedforward replay within 1.2e-3 rad (CRX-5iA, kp 400, kv 40) and 6.9e-4 rad (FR3), where
+set-points from the simulated state (which cancel the servo's stiffness: no feedback at all) let
+them drift 0.31 and 1.4 rad. A control outside ``ctrlrange``, or a force outside ``forcerange`` or the
 joint's ``actuatorfrcrange``, is not clipped by the replay: MuJoCo clips it, as the model says,
 and the result reports it as saturation (:class:`Saturation`: actuator, first time, steps,
 worst excess), so that tracking errors are never a mystery.
@@ -53,14 +72,19 @@ import mujoco
 import numpy as np
 
 from pipeline.errors import InputError
+from pipeline.model import friction
 from pipeline.model.dynamics import Dynamics, MujocoDynamics
 from pipeline.model.kinematics import end_effector_path
 from pipeline.model.robot import Robot
-from pipeline.sim.actuators import (
-    Saturation,
-    _SaturationLog,
-    actuator_map,
-    default_step,
+from pipeline.sim.actuators import Saturation, _SaturationLog, actuator_map
+from pipeline.sim.judging import FrictionComparison, friction_comparison, friction_model
+from pipeline.sim.stepping import (
+    DEFAULT_TIME_LIMIT,
+    INTEGRATORS,
+    Clock,
+    IntegratorChoice,
+    choose_integrator,
+    integrator_name,
 )
 from pipeline.trajectory import Trajectory
 from pipeline.util import budget
@@ -102,17 +126,9 @@ class SimulationError(InputError):
 # ---------------------------------------------------------------------------------------------
 
 
-INTEGRATORS = {
-    "rk4": mujoco.mjtIntegrator.mjINT_RK4,
-    "euler": mujoco.mjtIntegrator.mjINT_EULER,
-    "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
-    "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
-}
+# an integrator asked for by name; None (the default) chooses from the model (see
+# pipeline.sim.stepping): RK4 on the thesis's arms and any arm without stiff damping or servos
 DEFAULT_INTEGRATOR = "rk4"
-
-
-def integrator_name(value: int) -> str:
-    return mujoco.mjtIntegrator(int(value)).name.removeprefix("mjINT_").lower()
 
 
 # ---------------------------------------------------------------------------------------------
@@ -155,6 +171,10 @@ class SimulationResult:
     model_integrator: str = DEFAULT_INTEGRATOR  # what the model names
     tau_actuator: np.ndarray | None = None  # qfrc_actuator MuJoCo applied at each sample's state
     saturation: list[Saturation] = field(default_factory=list)
+    integrator_choice: IntegratorChoice | None = None  # the integrator and step, and why
+    friction: FrictionComparison | None = None  # the plan's dry friction against MuJoCo's (None: none)
+    joint_kinds: tuple[str, ...] = ()
+    wall_seconds: float = 0.0  # the stepping loop's run time
 
     @property
     def max_torque_error(self) -> np.ndarray:
@@ -204,6 +224,9 @@ class SimulationResult:
             "rms_tracking_error": self.rms_tracking_error.tolist(),
             "end_position_error": self.end_position_error.tolist(),
             "end_velocity_error": self.end_velocity_error.tolist(),
+            "integrator_choice": self.integrator_choice.to_dict() if self.integrator_choice else None,
+            "friction": self.friction.to_dict() if self.friction else None,
+            "wall_seconds": float(self.wall_seconds),
         }
 
     def to_trajectory(self, robot: Robot) -> Trajectory:
@@ -321,7 +344,9 @@ def simulate(
     kp: float | Sequence[float] = DEFAULT_KP,
     kd: float | Sequence[float] = DEFAULT_KD,
     analytic: Dynamics | None = None,
-    integrator: str = DEFAULT_INTEGRATOR,
+    integrator: str | None = None,
+    time_limit: float | None = DEFAULT_TIME_LIMIT,
+    progress: Callable[[str], None] | None = None,
 ) -> SimulationResult:
     """Replay ``plan`` on ``robot`` from ``t = 0`` to ``T`` under ``controller``.
 
@@ -332,39 +357,44 @@ def simulate(
             time (each ``(n,)``); SI units. The simulation starts at the plan's ``q, qd`` at 0.
         T: duration, s.
         controller: ``"feedforward"`` or ``"computed-torque"`` (see the module docstring).
-        dt: time step, s (default :func:`default_step`: 0.5 ms, shorter for stiff servos);
-            shortened if needed so that a whole number of steps ends at ``T``.
+        dt: time step, s (default: chosen with the integrator from the model, see
+            :func:`~pipeline.sim.stepping.choose_integrator`); shortened if needed so that a whole
+            number of steps ends at ``T``.
         kp, kd: computed-torque gains, 1/s^2 and 1/s, one value or one per joint.
         analytic: the dynamics whose torque of the plan is recorded beside the applied one (the
             task's own, e.g. the compiled RNEA or the thesis's equations); ``mj_inverse`` of the
             plan is recorded when None.
-        integrator: ``"rk4"`` (default), ``"euler"``, ``"implicit"``, ``"implicitfast"``, or
-            ``"model"`` for the model's own.
+        integrator: ``"rk4"``, ``"euler"``, ``"implicit"``, ``"implicitfast"``, ``"model"`` for
+            the model's own, or None (default) to choose from the model.
+        time_limit: s; a replay predicted (after 100 steps) to take longer stops with
+            :class:`~pipeline.sim.stepping.ReplayTooLongError`; None: no bound.
+        progress: called with a line of progress every few seconds of a long replay.
 
     Raises:
         InputError: the model's actuators cannot be driven (:func:`actuator_map`), a setting is
-            out of range, or the plan is not finite.
+            out of range, the plan is not finite, or the replay would take too long.
         SimulationError: the simulation diverged (time and joint named).
     """
     acts = actuator_map(robot)
-    if dt is None:
-        dt = default_step(robot, acts)
     if controller not in CONTROLLERS:
         raise InputError(f"unknown controller {controller!r}: expected one of {', '.join(CONTROLLERS)}")
-    if integrator not in (*INTEGRATORS, "model"):
+    if integrator is not None and integrator not in (*INTEGRATORS, "model"):
         raise InputError(f"unknown integrator {integrator!r}: expected one of {', '.join(INTEGRATORS)}, model")
     for key, value in (("T", T), ("dt", dt)):
+        if value is None and key == "dt":
+            continue
         if not (isinstance(value, numbers.Real) and math.isfinite(value) and value > 0):
             raise InputError(f"{key}: expected a positive number of seconds, got {value!r}")
+    choice = choose_integrator(robot, acts, integrator, dt)
     n = robot.n
     if analytic is not None and analytic.n != n:
         raise ValueError(f"analytic dynamics has {analytic.n} joints, the robot {n}")
     feedback = controller == "computed-torque"
     kp_j, kd_j = (_gains("kp", kp, n), _gains("kd", kd, n)) if feedback else (None, None)
 
-    steps = max(1, math.ceil(T / dt - 1e-9))  # the tolerance keeps T/dt = 900.0000001 at 900
+    steps = max(1, math.ceil(T / choice.dt - 1e-9))  # the tolerance keeps T/dt = 900.0000001 at 900
     # every step keeps the plan, the state, the torques (three kinds) and the tracking error
-    budget.check(budget.samples(n, steps + 1, 12, f"T / dt = {T:g} s / {dt:g} s ({steps} steps)"))
+    budget.check(budget.samples(n, steps + 1, 12, f"T / dt = {T:g} s / {choice.dt:g} s ({steps} steps)"))
     h = T / steps
     t = h * np.arange(steps + 1)
     t[-1] = T
@@ -377,16 +407,42 @@ def simulate(
     inverse = MujocoDynamics(robot)
     reference = analytic or inverse
     tau_analytic = reference.torque(z_torque[0], z_torque[1], z_torque[2])
-    if not feedback:
-        tau_plan = tau_analytic if reference is inverse else inverse.torque(z_torque[0], z_torque[1], z_torque[2])
-
     m = robot.model
+    f_c = friction.coulomb(m)
+    tau_plan = None
+    if not feedback or np.any(f_c):  # the plan's feedforward torque: applied, or compared
+        tau_plan = tau_analytic if reference is inverse else inverse.torque(z_torque[0], z_torque[1], z_torque[2])
+    dry = friction_comparison(robot, t_torque, z_torque, tau_plan, h) if np.any(f_c) else None
+
     d = mujoco.MjData(m)  # private data: the robot's own is never disturbed
     model_integrator = integrator_name(m.opt.integrator)
-    ran = model_integrator if integrator == "model" else integrator
+    ran = choice.integrator
     servo = acts.state_dependent
+    # Integrators other than RK4 hold the forces of the step's start, and treat some velocity
+    # derivatives implicitly: M a = f + h qDeriv a. The joints' damping is among them (Euler,
+    # unless disabled, and implicit(fast)), so the actuators also supply h damping a, which makes
+    # MuJoCo's acceleration the one asked for; a servo's kv is among them under implicit(fast),
+    # where its force counts at the step's end velocity qd + h a, so its control aims there.
+    implicit = ran in ("implicit", "implicitfast")
+    euler_damping = ran == "euler" and not int(m.opt.disableflags) & int(mujoco.mjtDisableBit.mjDSBL_EULERDAMP)
+    B = h * m.dof_damping[:n] if (implicit or euler_damping) and np.any(m.dof_damping) else None
+    # computed torque on a model with dry friction: its friction loss, alone among the constraints
+    dry_model = friction_model(m, h) if feedback and np.any(f_c) else None
+    fd = mujoco.MjData(dry_model) if dry_model is not None else None
+    # ... whose soft force answers the acceleration of the integrator's explicit stage, which the
+    # implicit terms then turn into the step's: h D_imp a more than the commanded a, D_imp the
+    # damping integrated implicitly (the joints', and under implicit(fast) the servos' kv)
+    D_imp = None
+    if dry_model is not None and (implicit or euler_damping):
+        D_imp = h * m.dof_damping[:n].copy()
+        if implicit and servo:
+            np.add.at(D_imp, acts.dof, -h * acts.gear**2 * acts.bias[2])
+        if not np.any(D_imp):
+            D_imp = None
+    shift = np.zeros((1, m.nv))
     log = _SaturationLog(acts, robot.joint_names)
     u = np.zeros(n)
+    ask = np.zeros(n)
     saved = (float(m.opt.timestep), int(m.opt.integrator))
     m.opt.timestep = h
     m.opt.integrator = int(INTEGRATORS[ran])
@@ -405,11 +461,16 @@ def simulate(
     plan_rows = np.ascontiguousarray(z.transpose(2, 0, 1))  # (N, 3, n)
     ff_rows = None if feedback else np.ascontiguousarray(tau_plan.T)
     mid_acc = None if feedback else np.ascontiguousarray(z_torque[2].T)
+    mid_state = None if feedback else np.ascontiguousarray(z_torque.transpose(2, 0, 1))  # (N, 3, n)
     limit2 = _MAX_VALUE**2
+    if progress is not None:  # the choice, before a replay that may take a while
+        progress(f"simulate: {ran}, dt = {h:.4g} s, {steps} steps: {choice.reason}")
+    clock = Clock(steps, T, choice, time_limit, progress)
     try:
         qpos[:] = z[0, :, 0]
         qvel[:] = z[1, :, 0]
         for k in range(steps + 1):
+            clock.tick(k)
             at = t[k]
             # position- and velocity-dependent quantities (M, bias, passive) at the state of t_k
             mujoco.mj_fwdPosition(m, d)
@@ -417,19 +478,56 @@ def simulate(
             if feedback:
                 zk = plan_rows[k]
                 accel = zk[2] + kd_j * (zk[1] - qvel) + kp_j * (zk[0] - qpos)
-                mujoco.mj_mulM(m, d, u, accel)  # dof order = joint order for hinge and slide joints
-                u += qfrc_bias
-                u -= qfrc_passive
+                if dry_model is None:
+                    mujoco.mj_mulM(m, d, u, accel)  # dof order = joint order for hinge and slide joints
+                    u += qfrc_bias
+                    u -= qfrc_passive
+                else:
+                    # the same, plus MuJoCo's own friction loss at the simulated state for the
+                    # commanded acceleration: mj_inverse of the friction-only copy, the exact
+                    # inverse of its soft constraint (the plan's smooth Coulomb torque is not what
+                    # MuJoCo applies: a light joint's friction loss saturates only at speed)
+                    fd.qpos[:], fd.qvel[:], fd.qacc[:] = qpos, qvel, accel
+                    mujoco.mj_inverse(dry_model, fd)
+                    u[:] = fd.qfrc_inverse
             else:
+                accel = mid_acc[k]
                 u[:] = ff_rows[k]
-            if servo and k < steps:  # the force is state-dependent: aim at the step's middle
-                acc = accel if feedback else mid_acc[k]
-                q_mid, qd_mid = qpos + 0.5 * h * qvel, qvel + 0.5 * h * acc
+            ask[:] = u
+            if D_imp is not None:
+                # the force of the explicit stage: the inverse at its acceleration a + M^-1 D_imp a
+                # (the friction's share of the implicit terms' extra force is not linear in it);
+                # the servos' kv share is given by aiming their control at the step's end velocity
+                mujoco.mj_solveM(m, d, shift, (D_imp * accel)[None, :])
+                fd.qacc[:] = accel + shift[0]
+                mujoco.mj_inverse(dry_model, fd)
+                ask[:] = fd.qfrc_inverse
+                if implicit and servo:
+                    np.add.at(ask, acts.dof, h * acts.gear**2 * acts.bias[2] * accel[acts.dof])
+            elif B is not None:
+                ask += B * accel
+            if servo and k < steps and not feedback:
+                # open loop: the set-point that gives the force on the plan's state where the
+                # integrator counts it, so that the servo's own stiffness and damping act on any
+                # departure from the plan, as they do when its controller sends the plan
+                if implicit:  # the position at the step's start, the velocity at its end
+                    q_at, qd_at = plan_rows[k, 0], plan_rows[k + 1, 1]
+                elif ran == "euler":
+                    q_at, qd_at = plan_rows[k, 0], plan_rows[k, 1]
+                else:  # RK4: the plan at the step's middle
+                    q_at, qd_at = mid_state[k, 0], mid_state[k, 1]
+            elif servo and k < steps:  # the force is state-dependent: aim where the integrator counts it
+                if implicit:
+                    q_at, qd_at = qpos, qvel + h * accel
+                elif ran == "euler":
+                    q_at, qd_at = qpos, qvel
+                else:  # RK4: the step's predicted middle
+                    q_at, qd_at = qpos + 0.5 * h * qvel, qvel + 0.5 * h * accel
             else:
-                q_mid, qd_mid = qpos, qvel
-            ctrl = acts.controls(u, q_mid, qd_mid)
+                q_at, qd_at = qpos, qvel
+            ctrl = acts.controls(ask, q_at, qd_at)
             if log.active:
-                log.check(at, ctrl, q_mid, qd_mid)
+                log.check(at, ctrl, q_at, qd_at)
             d.ctrl[:] = ctrl
             mujoco.mj_fwdActuation(m, d)
             mujoco.mj_fwdAcceleration(m, d)
@@ -473,4 +571,8 @@ def simulate(
         model_integrator=model_integrator,
         tau_actuator=tau_act,
         saturation=log.report(),
+        integrator_choice=choice,
+        friction=dry,
+        joint_kinds=robot.joint_kinds,
+        wall_seconds=clock.stop(),
     )

@@ -889,3 +889,151 @@ def test_every_writer_is_in_the_one_registry_and_a_failed_write_leaves_nothing(e
     with pytest.raises(InputError, match="disk is full"):
         outputs.write(tmp_path / "bad", "x", robot, trajectories, {"task": "t"})
     assert not any((tmp_path / "bad").glob("*"))  # the .mcap and .foxglove.json written first are gone
+
+
+# ---------------------------------------------------------------------------------------------
+# Every arm seen: URDF arms with COLLADA meshes, and an arm with no geometry at all
+# ---------------------------------------------------------------------------------------------
+
+COLLADA_ARMS = {
+    "ur10": "package://ur_description/urdf/ur10_robot.urdf",
+    "kinova": "package://kinova_description/robots/kinova.urdf",
+}
+
+
+@pytest.fixture(scope="module", params=sorted(COLLADA_ARMS))
+def collada_logs(request, tmp_path_factory):
+    """A short motion of a URDF arm whose meshes are COLLADA, written to both formats."""
+    from pipeline.util.packages import resolve_package
+
+    robot = load_robot(resolve_package(COLLADA_ARMS[request.param], None, "test"))
+    traj = _trajectory(robot, "optimal", 0.5, 30, 0.3)
+    folder = tmp_path_factory.mktemp(request.param)
+    mcap = write_mcap(folder / "arm.mcap", robot, [traj], METADATA)
+    rrd = write_rrd(folder / "arm.rrd", robot, [traj], METADATA)
+    return robot, traj, mcap, rrd
+
+
+def _drawn_meshes(robot) -> dict[str, int]:
+    """body name -> how many visible mesh geoms it has (the converted COLLADA visuals)."""
+    from pipeline.io.viewing import visible_geom
+
+    m, names, out = robot.model, body_names(robot), {}
+    for g in range(m.ngeom):
+        if visible_geom(m, g) and m.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH:
+            out[names[m.geom_bodyid[g]]] = out.get(names[m.geom_bodyid[g]], 0) + 1
+    return out
+
+
+def test_collada_arms_have_their_meshes_in_the_mcap(collada_logs):
+    robot, _, mcap, _ = collada_logs
+    topics = _read_mcap(mcap)
+    ((schema, _, _, scene),) = topics["/scene"]
+    assert schema == "foxglove.SceneUpdate" and [e.frame_id for e in scene.entities] == ["world"]
+    ((schema, _, _, update),) = topics["/optimal/geometry"]
+    meshes = _drawn_meshes(robot)
+    assert len(meshes) >= robot.n  # every moving link has its visual mesh
+    entities = {e.frame_id.removeprefix("optimal/"): e for e in update.entities}
+    for body, count in meshes.items():
+        triangles = entities[body].triangles
+        assert len(triangles) == count
+        assert all(len(t.points) > 100 and len(t.indices) % 3 == 0 and len(t.indices) > 0 for t in triangles)
+    # the vertices are MuJoCo's compiled mesh, in metres: the arm spans tens of centimetres
+    m = robot.model
+    assert 0.05 < float(np.max(np.abs(m.mesh_vert))) < 1.5
+
+
+def test_collada_arms_have_their_meshes_in_the_recording(collada_logs):
+    robot, _, _, rrd = collada_logs
+    verify = _rerun_cli("rrd", "verify", str(rrd))
+    assert verify.returncode == 0, verify.stdout + verify.stderr
+    entities = _read_rrd(rrd)
+    meshes = [
+        path
+        for path, chunks in entities.items()
+        if path.startswith("/optimal/arm/") and any(c.get("Mesh3D:vertex_positions") for c in chunks)
+    ]
+    assert len(meshes) == sum(_drawn_meshes(robot).values())
+
+
+BARE_ARM = """
+<mujoco model="bare arm">
+  <worldbody>
+    <body name="link1" pos="0 0 0.1">
+      <joint name="joint1" axis="0 0 1"/>
+      <inertial pos="0 0 0.15" mass="2" diaginertia="0.02 0.02 0.005"/>
+      <body name="link2" pos="0 0 0.3">
+        <joint name="joint2" axis="0 1 0"/>
+        <inertial pos="0.15 0 0" mass="1" diaginertia="0.005 0.01 0.01"/>
+        <body name="hand" pos="0.3 0 0">
+          <inertial pos="0 0 0" mass="0.2" diaginertia="0.001 0.001 0.001"/>
+          <site name="end_effector"/>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+
+
+@pytest.fixture(scope="module")
+def bare_arm(tmp_path_factory):
+    path = tmp_path_factory.mktemp("bare") / "bare_arm.xml"
+    path.write_text(BARE_ARM)
+    robot = load_robot(path)
+    return robot, _trajectory(robot, "optimal", 0.5, 40, 0.5)
+
+
+def test_an_arm_without_geometry_is_drawn_as_capsules_between_its_joint_frames(bare_arm, tmp_path):
+    from pipeline.io.viewing import stand_ins
+
+    robot, traj = bare_arm
+    m = robot.model
+    assert m.ngeom == 0 and m.body_mass.sum() == pytest.approx(3.2)  # the capsules are no MuJoCo geoms
+    assert any("3 of 3 bodies (link1, link2, hand)" in n and "capsules" in n for n in robot.notes)
+    capsules = stand_ins(m)
+    radius = capsules[1][0].radius
+    assert 0.004 <= radius <= 0.04
+    topics = _read_mcap(write_mcap(tmp_path / "bare.mcap", robot, [traj], METADATA))
+    ((_, _, _, scene),) = topics["/scene"]  # in every file, even with nothing at the base
+    (base,) = scene.entities
+    assert base.frame_id == "world" and not (base.cubes or base.spheres or base.cylinders or base.triangles)
+    ((_, _, _, update),) = topics["/optimal/geometry"]
+    entities = {e.frame_id: e for e in update.entities}
+    assert set(entities) == {"optimal/link1", "optimal/link2", "optimal/hand"}
+    rgb = trajectory_colors(["optimal"])[0]
+    d = mujoco.MjData(m)
+    k = traj.t.size // 2
+    d.qpos[:] = traj.q[:, k]
+    mujoco.mj_kinematics(m, d)
+    frames = _frames(topics["/optimal/tf"][k][3])
+    found = {name: _primitives_in_world(entity, _compose(frames, entity.frame_id)) for name, entity in entities.items()}
+    # a capsule from each body's origin to its child's, where MuJoCo puts those origins; a sphere
+    # at the hand, which has no child
+    for body, child in ((1, 2), (2, 3)):
+        start, end = d.xpos[body], d.xpos[child]
+        axis = (end - start) / np.linalg.norm(end - start)
+        length = np.linalg.norm(end - start)
+        rgba = [*(np.array(rgb) / 255.0), 1.0]
+        expected = [("cylinders", (start + end) / 2, axis, np.array([2 * radius, 2 * radius, length]), rgba)]
+        expected += [("spheres", p, axis, np.full(3, 2 * radius), rgba) for p in (start, end)]
+        _match(found[f"optimal/{body_names(robot)[body]}"], expected)
+    ((kind, centre, _, size, _),) = found["optimal/hand"]
+    assert kind == "spheres" and np.allclose(centre, d.xpos[3]) and np.allclose(size, 2 * radius)
+
+    rrd = write_rrd(tmp_path / "bare.rrd", robot, [traj], METADATA)
+    verify = _rerun_cli("rrd", "verify", str(rrd))
+    assert verify.returncode == 0, verify.stdout + verify.stderr
+    entities = _read_rrd(rrd)
+    (link1,) = [c for c in entities["/optimal/arm/link1/capsule0"] if "Capsules3D:lengths" in c]
+    assert link1["Capsules3D:lengths"][0] == pytest.approx([0.3])
+    assert link1["Capsules3D:radii"][0] == pytest.approx([radius])
+    np.testing.assert_allclose(link1["Capsules3D:translations"][0], [[0, 0, 0]])
+    (hand,) = [c for c in entities["/optimal/arm/hand/capsule0"] if "Ellipsoids3D:half_sizes" in c]
+    np.testing.assert_allclose(hand["Ellipsoids3D:half_sizes"][0], [[radius] * 3], rtol=1e-6)
+    (link2,) = [c for c in entities["/optimal/arm/link2/capsule0"] if "Capsules3D:quaternions" in c]
+    # Rerun's capsule runs along its +z from its translation: turned onto the link's x axis
+    xyzw = np.array(link2["Capsules3D:quaternions"][0][0])
+    axis = np.zeros(3)
+    mujoco.mju_rotVecQuat(axis, np.array([0.0, 0.0, 1.0]), xyzw[[3, 0, 1, 2]])
+    np.testing.assert_allclose(axis, [1, 0, 0], atol=1e-6)

@@ -8,6 +8,13 @@ kinematics) and compare them with MuJoCo's compiled model; the joint torques (gr
 and full inverse dynamics at random states) come from a Newton-Euler recursion written here on
 the same tables and are compared with MuJoCo, so a wrong frame, a transposed inertia or a lost
 armature shows up. The task files are read with the project's own loader.
+
+The arms written from MuJoCo Menagerie's numbers (models/fr3.xml, crx5ia.xml, sawyer.xml) are
+checked the same way against those numbers typed again here (body poses, inertials, joint data,
+servos, the flange site), loaded with the project's loader (actuators, dry friction, limits), and
+their compiled dynamics against MuJoCo's inverse dynamics plus the cited dry friction. Last, the
+PUMA's electrical drive data and the electrical-energy task the report compares with its effort
+optimum (pipeline/thesis/report/electrical.py).
 """
 
 from __future__ import annotations
@@ -497,3 +504,406 @@ def test_ur5_task_loads_by_package_reference():
     task = load_task(TASKS / "task_ur5.toml")
     assert task.model.name == "ur5_robot.urdf" and task.model.is_file()
     assert task.program.terms == "legendre" and task.dynamics == "rnea"
+
+
+# --- arms written from MuJoCo Menagerie's numbers (models/README.md, "Arms from MuJoCo
+# Menagerie's numbers"): every value typed again here from Menagerie's files at the commits the
+# README cites, independently of the XML written from them ---------------------------------------
+@dataclass(frozen=True)
+class MenagerieArm:
+    """The moving bodies in joint order: position and orientation in the parent (``quat`` as
+    Menagerie writes it, unnormalised), hinge axis, range, inertial (mass, centre, orientation,
+    principal moments), the joint's passive terms and its servo (kp, kv, force limit)."""
+
+    file: str
+    names: tuple[str, ...]  # (body, joint, actuator) per joint
+    pos: np.ndarray
+    quat: np.ndarray
+    axis: np.ndarray
+    range_: np.ndarray
+    mass: np.ndarray
+    com: np.ndarray
+    iquat: np.ndarray
+    inertia: np.ndarray
+    armature: np.ndarray
+    damping: np.ndarray
+    frictionloss: np.ndarray
+    kp: np.ndarray
+    kv: np.ndarray
+    force: np.ndarray  # symmetric force limit (actuator forcerange or joint actuatorfrcrange)
+    fixed: dict  # fixed bodies: name -> (mass, centre of mass in the body)
+    site: tuple  # attachment_site: (body, pos, quat)
+
+
+def _a(*rows):
+    return np.array(rows, dtype=float)
+
+
+FR3 = MenagerieArm(
+    file="fr3.xml",
+    names=tuple((f"fr3_link{i}", f"fr3_joint{i}", f"fr3_joint{i}") for i in range(1, 8)),
+    pos=_a([0, 0, 0.333], [0, 0, 0], [0, -0.316, 0], [0.0825, 0, 0], [-0.0825, 0.384, 0], [0, 0, 0], [0.088, 0, 0]),
+    quat=_a([1, 0, 0, 0], [1, -1, 0, 0], [1, 1, 0, 0], [1, 1, 0, 0], [1, -1, 0, 0], [1, 1, 0, 0], [1, 1, 0, 0]),
+    axis=np.tile([0.0, 0.0, 1.0], (7, 1)),
+    range_=_a(
+        [-2.7437, 2.7437],
+        [-1.7837, 1.7837],
+        [-2.9007, 2.9007],
+        [-3.0421, -0.1518],
+        [-2.8065, 2.8065],
+        [0.5445, 4.5169],
+        [-3.0159, 3.0159],
+    ),
+    mass=np.array([2.92747, 2.93554, 2.2449, 2.6156, 2.32712, 1.81704, 0.627143]),
+    com=_a(
+        [4.128e-07, -0.0181251, -0.0386036],
+        [0.00318289, -0.0743222, 0.00881461],
+        [0.0407016, -0.00482006, -0.0289731],
+        [-0.0459101, 0.0630493, -0.00851879],
+        [-0.00160396, 0.0292536, -0.0972966],
+        [0.0597131, -0.0410295, -0.0101693],
+        [0.00452258, 0.00862619, -0.0161633],
+    ),
+    iquat=_a(
+        [0.998098, -0.0605364, 0.00380499, 0.0110109],
+        [0.502599, 0.584437, -0.465998, 0.434366],
+        [0.921025, -0.244161, 0.155272, 0.260745],
+        [0.438018, 0.803311, 0.00937812, 0.403414],
+        [0.919031, 0.125604, 0.0751531, -0.366003],
+        [0.621301, 0.552665, 0.510011, 0.220081],
+        [0.727579, 0.0978688, -0.24906, 0.63168],
+    ),
+    inertia=_a(
+        [0.0239286, 0.0227246, 0.00610634],
+        [0.0629567, 0.0411924, 0.0246371],
+        [0.0267409, 0.0189869, 0.0171587],
+        [0.05139, 0.0372717, 0.0160047],
+        [0.0579335, 0.0449144, 0.0130634],
+        [0.0175039, 0.0161123, 0.00193529],
+        [0.000223836, 0.000223642, 5.64132e-07],
+    ),
+    armature=np.array([0.195] * 4 + [0.074] * 3),
+    damping=np.full(7, 0.21),
+    frictionloss=np.array([1.137] * 4 + [0.763, 0.44, 0.248]),
+    kp=np.array([4500, 4500, 3500, 3500, 2000, 2000, 2000.0]),
+    kv=np.array([450, 450, 350, 350, 200, 200, 200.0]),
+    force=np.array([87.0] * 4 + [12.0] * 3),
+    fixed={},
+    site=("fr3_link7", [0, 0, 0.107], [1, 0, 0, 0]),
+)
+CRX = MenagerieArm(
+    file="crx5ia.xml",
+    names=tuple((f"J{i}_link", f"J{i}", f"J{i}") for i in range(1, 7)),
+    pos=_a([0, 0, 0.185], [0, 0, 0], [0, 0, 0.41], [0, 0, 0], [0.43, 0, 0], [0, -0.13, 0]),
+    quat=np.tile([1.0, 0, 0, 0], (6, 1)),
+    axis=_a([0, 0, 1], [0, 1, 0], [0, -1, 0], [-1, 0, 0], [0, -1, 0], [-1, 0, 0]),
+    range_=_a(
+        [-3.4906585, 3.4906585],
+        [-3.1398473, 3.1398473],
+        [-1.1868239, 4.3284165],
+        [-3.3161256, 3.3161256],
+        [-3.1398473, 3.1398473],
+        [-3.9269908, 3.9269908],
+    ),
+    mass=np.array([5.173, 5.014, 3.133, 3.508, 2.434, 1.272]),
+    com=_a(
+        [-0.00223, -0.04084, -0.03],
+        [0.00013, -0.14378, 0.18566],
+        [0.0303, -0.01286, -0.0002],
+        [0.28287, 0.00109, 0.00019],
+        [0.01442, -0.09491, 0.00164],
+        [0.10028, 0.00052, 2e-05],
+    ),
+    iquat=_a(
+        [0.457393, 0.889238, -0.00217275, -0.00652995],
+        [0.999163, 0.0407935, -0.000442901, -0.00311892],
+        [0.540227, 0.625239, 0.332213, 0.454824],
+        [-0.122803, 0.6999, -0.100028, 0.696459],
+        [0.602561, 0.44724, -0.578307, 0.32009],
+        [0.703951, 0.707615, 0.04425, 0.0421385],
+    ),
+    inertia=_a(
+        [0.027101, 0.0236098, 0.0117026],
+        [0.183168, 0.179784, 0.0122821],
+        [0.00911124, 0.00908195, 0.00522878],
+        [0.0537928, 0.0537804, 0.00322269],
+        [0.00732803, 0.00673403, 0.00332064],
+        [0.0014412, 0.00139978, 0.00135335],
+    ),
+    armature=np.array([0.1] * 3 + [0.02] * 3),
+    damping=np.full(6, 2.0),
+    frictionloss=np.array([0.1] * 3 + [0.02] * 3),
+    kp=np.array([400.0] * 3 + [200.0] * 3),
+    kv=np.array([40.0] * 3 + [8.0] * 3),
+    force=np.array([160.0] * 3 + [40.0] * 3),
+    fixed={"base_link": (2.695, [-0.02329, -0.00113, 0.04668])},
+    site=("J6_link", [0.145, 0, 0], [0.70710678, 0, 0.70710678, 0]),
+)
+SAWYER = MenagerieArm(
+    file="sawyer.xml",
+    names=tuple((f"right_l{i}", f"right_j{i}", f"a{i}") for i in range(7)),
+    pos=_a(
+        [0, 0, 0.08],
+        [0.081, 0.05, 0.237],
+        [0, -0.14, 0.1425],
+        [0, -0.042, 0.26],
+        [0, -0.125, -0.1265],
+        [0, 0.031, 0.275],
+        [0, -0.11, 0.1053],
+    ),
+    quat=_a(
+        [1, 0, 0, 0],
+        [1, -1, 1, 1],
+        [1, 1, 0, 0],
+        [1, -1, 0, 0],
+        [1, 1, 0, 0],
+        [1, -1, 0, 0],
+        [0.0616248, 0.06163, -0.704416, 0.704416],
+    ),
+    axis=np.tile([0.0, 0.0, 1.0], (7, 1)),
+    range_=_a(
+        [-3.0503, 3.0503],
+        [-3.8095, 2.2736],
+        [-3.0426, 3.0426],
+        [-3.0439, 3.0439],
+        [-2.9761, 2.9761],
+        [-2.9761, 2.9761],
+        [-4.7124, 4.7124],
+    ),
+    mass=np.array([5.3213, 4.505, 1.745, 2.5097, 1.1136, 1.5625, 0.3292]),
+    com=_a(
+        [0.0243645, 0.0109688, 0.143631],
+        [-0.0030849, -0.026811, 0.092521],
+        [-0.00016044, -0.014967, 0.13582],
+        [-0.0048135, -0.0281, -0.084154],
+        [-0.00188917, 0.00689948, 0.134095],
+        [0.0061133, -0.023697, 0.076416],
+        [-8.0726e-06, 0.0085838, -0.0049566],
+    ),
+    iquat=_a(
+        [0.894821, 0.0089945, -0.17028, 0.412576],
+        [0.424888, 0.891987, 0.132364, -0.0794294],
+        [0.707831, -0.0524761, 0.0516006, 0.702537],
+        [0.902999, 0.385391, -0.0880901, 0.168247],
+        [0.803247, 0.031244, -0.0298409, 0.594077],
+        [0.404076, 0.9135, 0.0473125, 0.00158335],
+        [0.479044, 0.515636, -0.513069, 0.491321],
+    ),
+    inertia=_a(
+        [0.0651599, 0.0510954, 0.0186221],
+        [0.0224339, 0.0221624, 0.00970971],
+        [0.0257928, 0.025506, 0.00292516],
+        [0.0102404, 0.0096997, 0.00369622],
+        [0.0136555, 0.0135498, 0.00127385],
+        [0.00474131, 0.00422857, 0.00190672],
+        [0.000360268, 0.000311078, 0.000214984],
+    ),
+    armature=np.ones(7),
+    damping=np.full(7, 0.1),
+    frictionloss=np.array([0.3] * 4 + [0.1] * 3),
+    kp=np.array([800.0] * 4 + [500.0] * 3),
+    kv=np.array([80.0] * 4 + [50.0] * 3),
+    force=np.array([80.0, 80.0, 40.0, 40.0, 9.0, 9.0, 9.0]),
+    fixed={"base": (2.0687, [-0.0006241, -2.8025e-05, 0.065404]), "head": (1.5795, [0.00532226, -2.65473e-05, 0.1021])},
+    site=("right_l6", [0, 0, 0.0245], [0, 0, 0, 1]),
+)
+MENAGERIE = {"fr3": FR3, "crx5ia": CRX, "sawyer": SAWYER}
+
+
+def _unit(q) -> np.ndarray:
+    q = np.asarray(q, dtype=float)
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+
+def _same_rotation(a, b) -> bool:
+    return bool(np.all(np.abs(np.abs(np.sum(_unit(a) * _unit(b), axis=-1)) - 1.0) < 1e-12))
+
+
+def _ids(m: mujoco.MjModel, obj: mujoco.mjtObj, names) -> list[int]:
+    ids = [mujoco.mj_name2id(m, obj, n) for n in names]
+    assert min(ids) >= 0, names
+    return ids
+
+
+@pytest.mark.parametrize("name", list(MENAGERIE))
+def test_menagerie_arm_compiles_in_the_projects_conventions(name):
+    arm = MENAGERIE[name]
+    m, _ = compiled(name)
+    n = len(arm.mass)
+    assert m.njnt == m.nv == m.nu == n and np.all(m.jnt_type == mujoco.mjtJoint.mjJNT_HINGE)
+    assert m.opt.timestep == 0.0005 and m.opt.gravity == pytest.approx([0.0, 0.0, -G])
+    assert m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CONTACT
+    assert np.all(m.geom_contype == 0) and np.all(m.geom_conaffinity == 0)
+    assert m.nmesh == 0 and np.all(m.body_gravcomp == 0)  # no meshes; Menagerie's CRX gravcomp left out
+    assert m.body_mass.sum() == pytest.approx(arm.mass.sum() + sum(v[0] for v in arm.fixed.values()), rel=1e-12)
+    text = (MODELS / arm.file).read_text()
+    assert f'<mujoco model="{name}">' in text and 'compiler angle="radian"' in text
+
+
+@pytest.mark.parametrize("name", list(MENAGERIE))
+def test_menagerie_masses_inertials_and_joint_data_equal_the_readme_table(name):
+    arm = MENAGERIE[name]
+    m, _ = compiled(name)
+    bodies = _ids(m, mujoco.mjtObj.mjOBJ_BODY, [b for b, _, _ in arm.names])
+    joints = _ids(m, mujoco.mjtObj.mjOBJ_JOINT, [j for _, j, _ in arm.names])
+    acts = _ids(m, mujoco.mjtObj.mjOBJ_ACTUATOR, [a for _, _, a in arm.names])
+    assert joints == list(range(m.njnt)) and [int(m.jnt_bodyid[j]) for j in joints] == bodies
+    assert [int(m.actuator_trnid[a, 0]) for a in acts] == joints and acts == list(range(m.nu))
+    assert m.body_pos[bodies] == pytest.approx(arm.pos, abs=1e-12)
+    assert _same_rotation(m.body_quat[bodies], arm.quat)
+    assert m.body_mass[bodies] == pytest.approx(arm.mass, rel=1e-12)
+    assert m.body_ipos[bodies] == pytest.approx(arm.com, abs=1e-12)
+    assert _same_rotation(m.body_iquat[bodies], arm.iquat)
+    assert m.body_inertia[bodies] == pytest.approx(arm.inertia, rel=1e-9)
+    for body, (mass, com) in arm.fixed.items():
+        b = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, body)
+        assert m.body_mass[b] == pytest.approx(mass) and m.body_ipos[b] == pytest.approx(com, abs=1e-12)
+        assert m.body_dofnum[b] == 0  # fixed: no joint
+    assert m.jnt_axis == pytest.approx(arm.axis, abs=1e-12)
+    assert np.all(m.jnt_limited == 1) and m.jnt_range == pytest.approx(arm.range_, abs=1e-12)
+    assert m.dof_armature == pytest.approx(arm.armature, rel=1e-12)
+    assert m.dof_damping == pytest.approx(arm.damping, rel=1e-12)
+    assert m.dof_frictionloss == pytest.approx(arm.frictionloss, rel=1e-12)
+    # position servos: force = kp ctrl - kp q - kv qd, the control range the joint's range
+    assert np.all(m.actuator_biastype == mujoco.mjtBias.mjBIAS_AFFINE)
+    assert m.actuator_gainprm[:, 0] == pytest.approx(arm.kp) and m.actuator_biasprm[:, 1] == pytest.approx(-arm.kp)
+    assert m.actuator_biasprm[:, 2] == pytest.approx(-arm.kv)
+    assert np.all(m.actuator_ctrllimited == 1) and m.actuator_ctrlrange == pytest.approx(arm.range_, abs=1e-12)
+    limited = m.actuator_forcelimited == 1
+    force = np.where(limited, m.actuator_forcerange[:, 1], m.jnt_actfrcrange[:, 1])
+    assert force == pytest.approx(arm.force) and np.all(limited | (m.jnt_actfrclimited == 1))
+    body, pos, quat = arm.site
+    s = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "attachment_site")
+    assert s >= 0 and mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, int(m.site_bodyid[s])) == body
+    assert m.site_pos[s] == pytest.approx(pos, abs=1e-12) and _same_rotation(m.site_quat[s], quat)
+
+
+@pytest.mark.parametrize("name", list(MENAGERIE))
+def test_menagerie_arm_loads_with_its_actuators_friction_and_limits(name):
+    from pipeline.model import friction
+    from pipeline.model.robot import load_robot
+    from pipeline.problem.limits import model_limits
+    from pipeline.sim.actuators import actuator_map
+
+    arm = MENAGERIE[name]
+    robot = load_robot(MODELS / arm.file)
+    assert robot.joint_names == tuple(j for _, j, _ in arm.names)
+    ee = robot.end_effector
+    assert ee is not None and (ee.kind, ee.name) == ("site", "attachment_site")
+    assert friction.coulomb(robot.model) == pytest.approx(arm.frictionloss, rel=1e-12)
+    acts = actuator_map(robot)
+    assert acts.state_dependent and list(acts.dof) == list(range(robot.n))
+    limits = model_limits(robot)
+    assert limits.hi["torque"] == pytest.approx(arm.force) and limits.lo["torque"] == pytest.approx(-arm.force)
+    assert limits.lo["position"] == pytest.approx(arm.range_[:, 0]) and limits.hi["position"] == pytest.approx(
+        arm.range_[:, 1]
+    )
+
+
+@pytest.mark.parametrize("name", list(MENAGERIE))
+def test_menagerie_compiled_dynamics_are_mj_inverse_plus_the_cited_dry_friction(name):
+    """The compiled RNEA against MuJoCo's inverse dynamics without constraint forces plus the
+    smooth Coulomb torque f_c tanh(qd / W) of the README's frictionloss values (typed here)."""
+    from pipeline.model.dynamics import make_dynamics
+    from pipeline.model.friction import FRICTION_SMOOTHING
+    from pipeline.model.robot import load_robot
+
+    arm = MENAGERIE[name]
+    robot = load_robot(MODELS / arm.file)
+    m = mujoco.MjModel.from_xml_path(str(MODELS / arm.file))
+    m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONSTRAINT
+    d = mujoco.MjData(m)
+    rng = np.random.default_rng(5)
+    n = robot.n
+    lo, hi = arm.range_[:, 0], arm.range_[:, 1]
+    q = (lo + (hi - lo) * rng.uniform(0.0, 1.0, (12, n))).T
+    qd = rng.uniform(-2.0, 2.0, (n, 12))
+    qd[:, :2] = rng.uniform(-0.02, 0.02, (n, 2))  # inside the friction's smoothing width too
+    qdd = rng.uniform(-10.0, 10.0, (n, 12))
+    ours = make_dynamics(robot, "rnea").torque(q, qd, qdd)
+    for k in range(q.shape[1]):
+        d.qpos[:], d.qvel[:], d.qacc[:] = q[:, k], qd[:, k], qdd[:, k]
+        mujoco.mj_inverse(m, d)
+        reference = d.qfrc_inverse + arm.frictionloss * np.tanh(qd[:, k] / FRICTION_SMOOTHING)
+        assert ours[:, k] == pytest.approx(reference, abs=1e-9 * (1.0 + np.max(np.abs(reference))))
+
+
+@pytest.mark.parametrize("name", list(MENAGERIE))
+def test_menagerie_tasks_are_pick_to_place_swings_inside_the_ranges(name):
+    arm = MENAGERIE[name]
+    task = load_task(TASKS / f"task_{name}.toml")
+    assert task.model == (MODELS / arm.file).resolve()
+    assert list(task.joints) == [j for _, j, _ in arm.names]
+    assert (task.program.terms, task.program.n_terms) == ("legendre", "auto")  # the defaults
+    assert (task.program.objective, task.dynamics) == ("effort", "rnea") and 1.0 <= task.program.T <= 2.0
+    assert not any(task.qd0) and not any(task.qdT)
+    q0, qT = np.array(task.q0), np.array(task.qT)
+    lo, hi = arm.range_[:, 0] / DEG, arm.range_[:, 1] / DEG
+    for q in (q0, qT):
+        assert np.all((lo + 5.0 < q) & (q < hi - 5.0))
+    assert np.all(np.abs(qT - q0) >= 5.0)  # every joint moves
+    assert np.max(np.abs(qT - q0)) >= 60.0  # a swing: the base turns
+    # the task's narrower ranges (the servos' set-point margin, README) lie inside the model's
+    raw = tomllib.loads((TASKS / f"task_{name}.toml").read_text())
+    for joint, (a, b) in raw["limits"]["position"].items():
+        j = [jj for _, jj, _ in arm.names].index(joint)
+        assert lo[j] + 4.0 <= a < b <= hi[j] - 4.0
+        assert a < min(q0[j], qT[j]) and max(q0[j], qT[j]) < b
+
+
+# --- the PUMA 560's electrical drive data and the task that uses them --------------------------
+_PUMA_KT = np.array([0.228, 0.228, 0.228, 0.0306, 0.0306, 0.0306])  # N m/A: [RVC]; estimates; [PIT]
+# R: [PIT]'s motor constant KM = 0.0609 N m/sqrt(W) with its KT; joints 1-3 [MAX]'s KM with Km 0.228
+_PIT_KT, _PIT_KM = 3.06e-2, 6.09e-2
+_MAX_KM = 0.123 / np.sqrt(0.365)
+
+
+def test_puma_electrical_drive_data_equal_the_readme():
+    m, _ = compiled("puma560")
+
+    def numeric(name):
+        i = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_NUMERIC, name)
+        assert i >= 0, name
+        return m.numeric_data[m.numeric_adr[i] : m.numeric_adr[i] + m.numeric_size[i]]
+
+    assert numeric("drive_torque_constant") == pytest.approx(_PUMA_KT)
+    R = numeric("drive_winding_resistance")
+    assert R[3:] == pytest.approx((_PIT_KT / _PIT_KM) ** 2, rel=5e-3)  # 0.252 ohm, rounded
+    assert R[:3] == pytest.approx((0.228 / _MAX_KM) ** 2, rel=5e-3)  # 1.25 ohm, rounded
+    # the copper losses per (motor N m)^2: what the energy sees of Km and R
+    assert R / numeric("drive_torque_constant") ** 2 == pytest.approx([24.0] * 3 + [269.0] * 3, rel=5e-3)
+
+
+@pytest.fixture(scope="module")
+def electrical_part(tmp_path_factory):
+    from pipeline.thesis.report import electrical
+    from pipeline.thesis.report.base import Context
+
+    ctx = Context(experiments={}, out_dir=tmp_path_factory.mktemp("electrical"))
+    md, data = electrical.electrical_comparison(ctx)
+    return ctx, md, data
+
+
+def test_the_electrical_task_solves_below_the_energy_of_its_effort_optimum(electrical_part):
+    import json
+
+    from pipeline.tasks.experiment import prepare
+    from pipeline.thesis.report import electrical
+
+    ctx, md, data = electrical_part
+    exp = prepare(electrical.TASK)
+    assert exp.spec.objective == "electrical-energy" and not exp.spec.drives.missing()
+    assert exp.spec.drives.viscous == pytest.approx(np.zeros(6))  # in the model's damping only
+    assert exp.spec.drives.torque_constant == pytest.approx(_PUMA_KT)
+    eff, el = (data["rows"][row] for row in electrical.ROWS)
+    assert eff["status"] == el["status"] == "converged"
+    assert el["electrical_energy"] < eff["electrical_energy"]  # measured 113.66 J against 127.90 J
+    assert el["effort"] > eff["effort"]  # and each optimum is the best of the two for its own objective
+    for row in (eff, el):
+        assert row["copper"] + row["shaft_work"] == pytest.approx(row["electrical_energy"], rel=1e-12)
+        assert row["rule_change"] < 1e-8
+    assert data["solver_difference"] < 1e-8
+    assert "| effort (objective 1) |" in md and "less than the effort optimum's" in md
+    assert f"{el['electrical_energy']:,.2f} J" in md
+    json.dumps(data)
+    assert ctx.programs() == []  # the part's solves stay out of the validation's replay

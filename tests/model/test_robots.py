@@ -2,10 +2,9 @@
 larger models (frozen joints), end-effector points, and every dynamics path against MuJoCo's
 mj_inverse on every model file in the repository."""
 
-import os
-from dataclasses import replace
+import subprocess
+import sys
 from pathlib import Path
-from types import SimpleNamespace
 
 import mujoco
 import numpy as np
@@ -15,7 +14,6 @@ from conftest import DATA, MODELS, ROOT, random_states
 from pipeline.errors import InputError
 from pipeline.model.dynamics import MujocoDynamics, make_dynamics, rnea_dynamics
 from pipeline.model.robot import load_robot
-from pipeline.problem.spec import states
 from pipeline.solvers import driver, refinement
 from pipeline.tasks.bindings import simulate_experiment
 from pipeline.tasks.experiment import prepare
@@ -32,10 +30,11 @@ def _suite(name: str) -> Path:
     return resolve_package(f"package://dm_control/suite/{name}", None, "test")
 
 
-def _task(tmp_path: Path, model: str, q0, qT, T=1.0, extra="") -> Path:
+def _task(tmp_path: Path, model: str, q0, qT, T=1.0, extra="", program="") -> Path:
     path = tmp_path / "task.toml"
     path.write_text(
         f'model = "{model}"\n{extra}\n[boundary]\nq0 = {list(q0)}\nqT = {list(qT)}\n[program]\nT = {T}\nn_terms = 6\n'
+        + program
     )
     return path
 
@@ -49,9 +48,9 @@ def test_a_urdf_loads_through_mujocos_compiler_with_its_package_uris(recwarn):
     robot = load_robot(_ur5_path())
     assert robot.source_kind == "urdf" and robot.n == 6
     assert robot.joint_names[0] == "shoulder_pan_joint" and robot.joint_names[-1] == "wrist_3_joint"
-    # its COLLADA visuals are dropped with one warning; the inertias are the URDF's own
-    dropped = [w for w in recwarn if "cannot read" in str(w.message)]
-    assert len(dropped) == 1 and "\n" not in str(dropped[0].message)
+    # its COLLADA visuals are converted (no mesh dropped, so no warning); the inertias are the URDF's own
+    assert not [w for w in recwarn if "dropped" in str(w.message)]
+    assert any("converted to STL" in n for n in robot.notes)
     np.testing.assert_allclose(robot.model.body_mass[1:8], [4.0, 3.7, 8.393, 2.275, 1.219, 1.219, 0.1879])
     # URDF <limit effort velocity>: MuJoCo keeps effort as the joint's actuator force range, the
     # loader keeps velocity
@@ -93,8 +92,11 @@ def test_a_task_names_its_model_by_package_reference(tmp_path):
 
 def test_the_dm_control_reacher_solves_replays_and_matches_collocation(tmp_path):
     """dm_control's reacher: motors of gear 0.05, Euler, inertias from geometry, no site (its end
-    effector is the 'finger' body)."""
-    exp = prepare(_task(tmp_path, "package://dm_control/suite/reacher.xml", [0, 20], [90, 60]))
+    effector is the 'finger' body). The cubic base, whose free end accelerations collocation's
+    optimum shares (with the quintic default the effort's infimum is that same free-acceleration
+    optimum, approached through a boundary layer, see tests/ritz)."""
+    task = _task(tmp_path, "package://dm_control/suite/reacher.xml", [0, 20], [90, 60], program='base = "cubic"\n')
+    exp = prepare(task)
     assert exp.robot.end_effector.describe() == "body 'finger' (found by its name)"
     assert any("computed from their geometry" in n for n in exp.robot.notes)
     assert np.all(exp.robot.model.actuator_gear[:, 0] == 0.05)
@@ -110,12 +112,15 @@ def test_the_dm_control_reacher_solves_replays_and_matches_collocation(tmp_path)
 
 
 def test_an_underactuated_model_is_refused_in_one_line(tmp_path):
-    exp = prepare(_task(tmp_path, "package://dm_control/suite/acrobot.xml", [0, 20], [90, 60]))
-    with pytest.raises(InputError, match=r"1 independent actuator.*underactuated") as exc:
-        spec = replace(exp.spec, n_terms=6, T=1.0)
-        rest = SimpleNamespace(T=1.0, states=lambda t: states(spec, np.zeros((2, 6)), 1.0, t))
-        simulate_experiment(exp, rest)
+    """dm_control's acrobot (one motor for two joints): refused when the task is prepared, so by
+    solve, collocate, layout and export as well as simulate, and by the command line in one line."""
+    task = _task(tmp_path, "package://dm_control/suite/acrobot.xml", [0, 20], [90, 60])
+    with pytest.raises(InputError, match=r"1 independent actuator.*nothing drives shoulder.*underactuated") as exc:
+        prepare(task)
     assert "\n" not in str(exc.value)
+    run = subprocess.run([sys.executable, "-m", "pipeline", "solve", str(task)], capture_output=True, text=True)
+    assert run.returncode == 2 and run.stdout == ""
+    assert run.stderr.count("\n") == 1 and run.stderr.startswith("error: ") and "underactuated" in run.stderr
 
 
 # ---------------------------------------------------------------------------------------------
@@ -213,10 +218,10 @@ def test_a_model_without_an_end_effector_is_refused_where_one_is_needed(tmp_path
     path = tmp_path / "arm.xml"
     path.write_text(xml)
     robot = load_robot(path)
-    assert robot.end_effector is None
-    with pytest.raises(InputError, match=r"needs an end-effector point.*candidates: body upper, body lower") as exc:
-        robot.require_end_effector("the standard motion")
-    assert "\n" not in str(exc.value)
+    # nothing named like an end effector: the most distal body of the chain, with a note
+    assert robot.end_effector.describe().startswith("body 'lower'")
+    assert any("most distal body" in n and "end_effector" in n for n in robot.notes)
+    assert robot.require_end_effector("the standard motion") is robot.end_effector
 
 
 # ---------------------------------------------------------------------------------------------
@@ -282,10 +287,193 @@ def test_urdf_dynamics_are_mj_inverse():
     )
 
 
-def test_friction_loss_is_refused_with_the_joint_named(tmp_path):
-    xml = (MODELS / "arm2r.xml").read_text().replace('frictionloss="0"', 'frictionloss="0.3"')
+def test_dry_friction_is_part_of_the_dynamics(tmp_path):
+    """A joint's frictionloss is a smooth Coulomb torque f_c tanh(qd / W) the actuator supplies:
+    the compiled RNEA and mj_inverse (plus the same torque) agree on it; against MuJoCo's own
+    friction loss (a soft constraint that saturates at f_c once the joint moves) it agrees to
+    f_c exp(-2 |qd| / W) plus the constraint's softness, 1e-3 of f_c at these speeds (MuJoCo's
+    soft friction in mj_inverse resists qdd + b qd, b = 2 / its time constant: where the
+    acceleration dominates it takes the acceleration's sign, which a program's motions, whose
+    accelerations are modest next to b qd while moving, do not meet)."""
+    from pipeline.model import friction
+
+    f_c = 0.8
+    xml = (MODELS / "arm2r.xml").read_text().replace('frictionloss="0"', f'frictionloss="{f_c}"')
     path = tmp_path / "arm.xml"
     path.write_text(xml)
-    with pytest.raises(InputError, match=r"friction loss \(dry friction\) at joint 'joint1'"):
-        rnea_dynamics(load_robot(path))
-    assert os.environ.get("MUJOCO_GL") == "disable"
+    robot = load_robot(path)
+    q, qd, qdd = random_states(2, 50, seed=4)
+    qd = np.where(np.abs(qd) < 0.2, 0.2, qd)  # moving joints: MuJoCo's friction has saturated
+    qdd = qdd / 12.0  # up to 5 rad/s^2
+    ours = rnea_dynamics(robot).torque(q, qd, qdd)
+    np.testing.assert_allclose(ours, MujocoDynamics(robot).torque(q, qd, qdd), atol=1e-9)
+    frictionless = rnea_dynamics(load_robot(MODELS / "arm2r.xml")).torque(q, qd, qdd)
+    np.testing.assert_allclose(ours - frictionless, f_c * np.tanh(qd / friction.FRICTION_SMOOTHING), atol=1e-9)
+    m, d = robot.model, mujoco.MjData(robot.model)
+    theirs = np.empty_like(ours)
+    for k in range(q.shape[1]):
+        d.qpos[:], d.qvel[:], d.qacc[:] = q[:, k], qd[:, k], qdd[:, k]
+        mujoco.mj_inverse(m, d)
+        theirs[:, k] = d.qfrc_inverse
+    assert np.max(np.abs(ours - theirs)) <= 1e-3 * f_c
+
+
+def test_a_urdf_with_joint_friction_and_damping_loads_and_solves(tmp_path):
+    """example-robot-data's xArm7 as shipped: its URDF's <dynamics damping friction> become the
+    joints' damping and frictionloss, part of the dynamics (no refusal)."""
+    from pipeline.solvers import driver
+
+    xarm = "package://xarm_description/urdf/xarm7.urdf"
+    exp = prepare(_task(tmp_path, xarm, [0, 10, 0, 30, 0, 20, 0], [30, 30, 20, 60, 10, 40, 20]))
+    assert np.any(exp.robot.model.dof_frictionloss > 0) and np.any(exp.robot.model.dof_damping > 0)
+    r = driver.solve(exp.spec, exp.dynamics)
+    assert r.converged
+
+
+# ---------------------------------------------------------------------------------------------
+# Meshes MuJoCo cannot read: converted once, into a cache, without changing the dynamics
+# ---------------------------------------------------------------------------------------------
+
+COLLADA_ARMS = {
+    "ur10": "package://ur_description/urdf/ur10_robot.urdf",
+    "kinova": "package://kinova_description/robots/kinova.urdf",
+}
+
+
+def _inertia_only(urdf: Path) -> mujoco.MjModel:
+    """The URDF with every <visual> and <collision> removed, through MuJoCo's URDF compiler as the
+    loader calls it: the bodies and inertias the URDF's <inertial> elements give."""
+    import xml.etree.ElementTree as ET
+
+    root = ET.parse(urdf).getroot()
+    for link in root.iter("link"):
+        for elem in link.findall("visual") + link.findall("collision"):
+            link.remove(elem)
+    for old in root.findall("mujoco"):
+        root.remove(old)
+    ET.SubElement(ET.SubElement(root, "mujoco"), "compiler", discardvisual="false", fusestatic="false")
+    return mujoco.MjSpec.from_string(ET.tostring(root, encoding="unicode")).compile()
+
+
+@pytest.mark.parametrize("arm", sorted(COLLADA_ARMS))
+def test_collada_meshes_are_converted_once_into_the_cache_and_keep_the_urdf_inertias(arm, tmp_path, monkeypatch):
+    import xml.etree.ElementTree as ET
+
+    from pipeline.io.viewing import visible_geom
+    from pipeline.model import meshes
+
+    monkeypatch.setenv("PIPELINE_CACHE", str(tmp_path))  # a cold cache of this test's own
+    urdf = resolve_package(COLLADA_ARMS[arm], None, "test")
+    before = meshes.conversions_done()
+    robot = load_robot(urdf)
+    m = robot.model
+    folder = tmp_path / "meshes"
+    cached = sorted(folder.glob("*.stl"))
+    # each .dae file (visual and collision alike) converted once, and the model draws its meshes
+    files = {
+        mesh.get("filename")
+        for mesh in ET.parse(urdf).getroot().iter("mesh")
+        if mesh.get("filename", "").lower().endswith(".dae")
+    }
+    assert len(cached) == len(files) == meshes.conversions_done() - before
+    note = next(n for n in robot.notes if "converted to STL" in n)
+    assert f"cached in {folder}" in note and f"({len(files)} file(s)" in note
+    drawn = [g for g in range(m.ngeom) if visible_geom(m, g) and m.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH]
+    assert len(drawn) >= len(robot.joint_names) and m.nmeshface > 10_000
+    assert not any("capsules" in n for n in robot.notes)  # every link with mass has its geometry
+    # no mass from the meshes: the bodies' masses and inertias are the URDF's <inertial> elements
+    reference = _inertia_only(urdf)
+    assert m.nbody == reference.nbody
+    for field in ("body_mass", "body_inertia", "body_ipos", "body_iquat"):
+        np.testing.assert_allclose(getattr(m, field), getattr(reference, field), atol=1e-12, err_msg=field)
+    urdf_mass = sum(float(e.get("value")) for e in ET.parse(urdf).getroot().iter("mass"))
+    assert m.body_mass.sum() == pytest.approx(urdf_mass, rel=1e-12)
+    # a second load reads the cache: no conversion, the cached files untouched
+    stamps = {p: p.stat().st_mtime_ns for p in cached}
+    again = load_robot(urdf)
+    assert meshes.conversions_done() - before == len(files)
+    assert {p: p.stat().st_mtime_ns for p in folder.glob("*.stl")} == stamps
+    assert [n for n in again.notes if "converted" in n] == [note]  # the same words: results reproduce
+    np.testing.assert_array_equal(again.model.mesh_vert, m.mesh_vert)
+
+
+def _collada(path: Path, boxes: list[tuple[tuple[float, float, float], tuple[float, float, float]]], meter: float):
+    """A COLLADA file of boxes (extents, centre) in units of ``meter`` metres: one scene node each,
+    placed by the node's matrix; ``Y_UP``, as trimesh writes it (which is not applied)."""
+    import trimesh
+
+    text = trimesh.exchange.dae.export_collada([trimesh.creation.box(extents) for extents, _ in boxes]).decode()
+    for k, (_, (x, y, z)) in enumerate(boxes):
+        node = f'<node id="node{k}" name="node{k}">'
+        text = text.replace(node, f"{node}<matrix>1 0 0 {x} 0 1 0 {y} 0 0 1 {z} 0 0 0 1</matrix>", 1)
+    # pycollada writes no <unit>: say it, as CAD exports in millimetres do
+    text = text.replace("<up_axis>", f'<unit name="u" meter="{meter}"/><up_axis>', 1)
+    path.write_text(text)
+
+
+def _one_link_urdf(mesh: str, scale: str | None = None) -> str:
+    scale_attr = f' scale="{scale}"' if scale else ""
+    return f"""<robot name="one">
+  <link name="base"/>
+  <joint name="j" type="revolute"><parent link="base"/><child link="arm"/><axis xyz="0 0 1"/>
+    <limit lower="-1" upper="1" effort="5" velocity="2"/></joint>
+  <link name="arm">
+    <inertial><mass value="1.5"/><origin xyz="0.1 0 0"/>
+      <inertia ixx="0.01" iyy="0.02" izz="0.02" ixy="0" ixz="0" iyz="0"/></inertial>
+    <visual><geometry><mesh filename="{mesh}"{scale_attr}/></geometry></visual>
+  </link>
+</robot>"""
+
+
+def test_a_converted_mesh_has_the_files_unit_the_urdf_scale_and_every_node(tmp_path, monkeypatch):
+    from pipeline.model import meshes
+
+    monkeypatch.setenv("PIPELINE_CACHE", str(tmp_path / "cache"))
+    # two boxes in millimetres, 100 mm apart: one mesh of both, in metres, scaled by the URDF
+    _collada(tmp_path / "two.dae", [((40, 20, 10), (0, 0, 0)), ((10, 10, 10), (100, 0, 0))], meter=0.001)
+    urdf = tmp_path / "one.urdf"
+    urdf.write_text(_one_link_urdf("two.dae", scale="2 -1 1"))  # a mirroring scale too
+    robot = load_robot(urdf)
+    m = robot.model
+    (g,) = [g for g in range(m.ngeom) if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH]
+    d = mujoco.MjData(m)
+    mujoco.mj_kinematics(m, d)
+    mesh = int(m.geom_dataid[g])
+    local = m.mesh_vert[m.mesh_vertadr[mesh] : m.mesh_vertadr[mesh] + m.mesh_vertnum[mesh]]
+    world = local @ d.geom_xmat[g].reshape(3, 3).T + d.geom_xpos[g]
+    np.testing.assert_allclose(world.min(axis=0), [-0.04, -0.01, -0.005], atol=1e-6)
+    np.testing.assert_allclose(world.max(axis=0), [0.21, 0.01, 0.005], atol=1e-6)
+    # the mirrored mesh still faces outwards: its enclosed volume is positive (both boxes, scaled)
+    faces = m.mesh_face[m.mesh_faceadr[mesh] : m.mesh_faceadr[mesh] + m.mesh_facenum[mesh]]
+    a, b, c = (local[faces[:, i]].astype(float) for i in range(3))
+    volume = np.sum(np.einsum("ij,ij->i", a, np.cross(b, c))) / 6
+    assert volume == pytest.approx(2 * (0.04 * 0.02 * 0.01 + 0.01**3), rel=1e-4)
+    assert m.body_mass[2] == 1.5  # the URDF's inertial, not the mesh's
+    # the same file at another scale is another cache entry; at the same scale, the same one
+    assert meshes.cache_key(b"x", (1.0, 1.0, 1.0)) != meshes.cache_key(b"x", (2.0, 1.0, 1.0))
+    assert len(list((tmp_path / "cache" / "meshes").glob("*.stl"))) == 1
+
+
+def test_a_mesh_that_cannot_be_converted_is_dropped_with_one_warning(tmp_path, monkeypatch):
+    monkeypatch.setenv("PIPELINE_CACHE", str(tmp_path / "cache"))
+    (tmp_path / "broken.dae").write_text("<COLLADA>not a mesh</COLLADA>")
+    urdf = tmp_path / "one.urdf"
+    urdf.write_text(_one_link_urdf("broken.dae"))
+    with pytest.warns(RuntimeWarning, match="dropped") as caught:
+        robot = load_robot(urdf)
+    assert len([w for w in caught if "dropped" in str(w.message)]) == 1
+    assert robot.model.ngeom == 0 and robot.model.body_mass[2] == 1.5
+    # the link is left without geometry: the viewers draw it as a capsule, and a note says so
+    assert any("dropped" in n for n in robot.notes)
+    assert any("1 of 2 bodies (arm)" in n and "capsules" in n for n in robot.notes)
+
+
+def test_a_link_without_inertial_and_a_collada_collision_mesh_is_refused(tmp_path):
+    # MuJoCo would compute its inertia from the collision mesh, and a converted mesh has no mass
+    _collada(tmp_path / "box.dae", [((40, 20, 10), (0, 0, 0))], meter=0.001)
+    urdf = tmp_path / "one.urdf"
+    text = _one_link_urdf("box.dae")
+    text = text[: text.index("    <inertial>")] + text[text.index("    <visual>") :]
+    urdf.write_text(text.replace("<visual>", "<collision>").replace("</visual>", "</collision>"))
+    with pytest.raises(InputError, match=r"link 'arm' has no <inertial> and its collision mesh 'box.dae'"):
+        load_robot(urdf)
