@@ -23,6 +23,10 @@ class SolveStatus(enum.Enum):
     INFEASIBLE = "infeasible"  # no point satisfies the constraints (or none was found)
     DIVERGED = "diverged"  # the iterates ran away (e.g. T without bound)
     NO_START_CONVERGED = "no_start_converged"  # a multi-start none of whose starts converged
+    # automatic terms stopped before the optimum settled to the accuracy asked: the next count
+    # would have run past the time allowed, or past the largest count (the result is the last
+    # count's optimum, with its estimated error)
+    TERMS_NOT_SETTLED = "terms_not_settled"
 
     @property
     def converged(self) -> bool:

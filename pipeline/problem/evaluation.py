@@ -14,6 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pipeline.ritz.quadrature import legendre_gauss
+
 StatesFn = Callable[[np.ndarray], np.ndarray]  # times (N,) -> (q, qd, qdd), shape (3, n, N)
 
 NODES_PER_PANEL = 16  # Gauss-Legendre nodes per smooth panel (the tests show 1e-10 convergence)
@@ -25,7 +27,7 @@ PEAK_CANDIDATE_RTOL = 0.02  # local maxima on the grid within this of a joint's 
 
 def panel_rule(edges: np.ndarray, nodes: int) -> tuple[np.ndarray, np.ndarray]:
     """Composite Gauss-Legendre on panels ``edges`` (absolute times): nodes and weights."""
-    x, w = np.polynomial.legendre.leggauss(nodes)
+    x, w = legendre_gauss(nodes)
     edges = np.asarray(edges, dtype=float)
     lo, hi = edges[:-1, None], edges[1:, None]
     return (lo + 0.5 * (hi - lo) * (x + 1.0)).ravel(), (0.5 * (hi - lo) * w).ravel()

@@ -1,6 +1,7 @@
 """The robot's limits, from its model and the task, and how much of each a motion uses.
 
-Four kinds per joint, in SI units (rad, rad/s, rad/s^2, N m; m, m/s, m/s^2, N for slides):
+Five kinds per joint, in SI units (rad, rad/s, rad/s^2, N m, rad/s^3; m, m/s, m/s^2, N, m/s^3
+for slides):
 
 * ``position``: the joint range (MJCF ``range``, URDF ``lower``/``upper``);
 * ``velocity``: URDF ``<limit velocity>``, or the model's ``<custom><numeric
@@ -10,7 +11,8 @@ Four kinds per joint, in SI units (rad, rad/s, rad/s^2, N m; m, m/s, m/s^2, N fo
   ``forcerange`` (or, for an actuator whose force does not depend on the state, its
   ``ctrlrange`` through ``gain * ctrl + bias``) times its gear, summed over the actuators, and
   within the joint's ``actuatorfrcrange`` (URDF ``effort``); or the model's
-  ``joint_torque_limit`` numeric; or the task's.
+  ``joint_torque_limit`` numeric; or the task's;
+* ``jerk``: the model's ``joint_jerk_limit`` numeric, or the task's (no model format has one).
 
 The task's ``[limits]`` table overrides any of them per joint (:func:`apply_overrides`).
 
@@ -31,13 +33,15 @@ from typing import Any
 
 import numpy as np
 
+from pipeline.errors import InputError
 from pipeline.model.robot import per_joint_numeric
 
-KINDS = ("position", "velocity", "acceleration", "torque")
+KINDS = ("position", "velocity", "acceleration", "torque", "jerk")
 UNITS = {
-    "hinge": {"position": "rad", "velocity": "rad/s", "acceleration": "rad/s^2", "torque": "N m"},
-    "slide": {"position": "m", "velocity": "m/s", "acceleration": "m/s^2", "torque": "N"},
+    "hinge": {"position": "rad", "velocity": "rad/s", "acceleration": "rad/s^2", "torque": "N m", "jerk": "rad/s^3"},
+    "slide": {"position": "m", "velocity": "m/s", "acceleration": "m/s^2", "torque": "N", "jerk": "m/s^3"},
 }
+JERK_STEP = 1e-4  # of T: the difference step of a jerk taken from the accelerations (see _jerk_of)
 # a use up to 1 + this counts as within the limit: the accuracy to which the solvers keep a limit
 # between their nodes (pipeline.solvers.ritz.BOUND_EXCHANGE_RTOL is half of it)
 WITHIN_RTOL = 1e-4
@@ -54,6 +58,12 @@ class Limits:
     lo: dict[str, np.ndarray]
     hi: dict[str, np.ndarray]
     source: dict[str, list[str]] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        # a kind not given is no limit (callers written before a kind existed keep working)
+        for kind in KINDS:
+            self.lo.setdefault(kind, np.full(len(self.joints), -np.inf))
+            self.hi.setdefault(kind, np.full(len(self.joints), np.inf))
 
     @property
     def n(self) -> int:
@@ -86,7 +96,7 @@ class Limits:
         when there is none."""
         from pipeline.problem.spec import BOUND_KINDS, Bounds
 
-        assert len(BOUND_KINDS) == len(KINDS)  # the same rows: position, velocity, acceleration, torque
+        assert len(BOUND_KINDS) == len(KINDS)  # the same rows: position, velocity, acceleration, torque, jerk
         if not self.any():
             return None
         return Bounds(np.stack([self.lo[k] for k in KINDS]), np.stack([self.hi[k] for k in KINDS]))
@@ -112,12 +122,64 @@ def _finite_or_none(x: float) -> float | None:
     return float(x) if math.isfinite(x) else None
 
 
+def _check_model_ranges(robot) -> None:
+    """Refuse (one line naming the joint or actuator and the attribute) a model's range that is
+    NaN, inverted or of zero width, and a limit numeric that is NaN, zero or negative, where
+    MuJoCo's compiler would drop it without a word (an MJCF ``range="3 -3"`` leaves the joint
+    unlimited). MuJoCo's default range ``0 0`` means "no range" and is not refused."""
+    import mujoco
+
+    m = robot.model
+    n = robot.n
+    where = str(robot.path)
+
+    def bad(pair) -> str | None:
+        a, b = float(pair[0]), float(pair[1])
+        if np.isnan(a) or np.isnan(b):
+            return "is NaN"
+        if a == 0.0 and b == 0.0:
+            return None
+        if a > b:
+            return "is inverted (lower above upper)"
+        if a == b:
+            return "has zero width"
+        return None
+
+    for j in range(n):
+        name = robot.joint_names[j]
+        why = bad(m.jnt_range[j])
+        if why:
+            raise InputError(f"{where}: joint {name!r}: range {list(map(float, m.jnt_range[j]))} {why}")
+        why = bad(m.jnt_actfrcrange[j])  # limited or not: MuJoCo's "auto" drops an inverted one
+        if why:
+            raise InputError(
+                f"{where}: joint {name!r}: actuatorfrcrange {list(map(float, m.jnt_actfrcrange[j]))} {why}"
+            )
+    for a in range(m.nu):
+        for attr, values in (("forcerange", m.actuator_forcerange[a]), ("ctrlrange", m.actuator_ctrlrange[a])):
+            why = bad(values)
+            if why:
+                aname = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, a) or f"#{a}"
+                raise InputError(f"{where}: actuator {aname!r}: {attr} {list(map(float, values))} {why}")
+    for numeric in ("joint_velocity_limit", "joint_acceleration_limit", "joint_jerk_limit", "joint_torque_limit"):
+        values = per_joint_numeric(m, numeric, n)
+        if values is None:
+            continue
+        for j in range(n):
+            if not values[j] > 0:  # NaN, zero, negative: a limit of none of them is a limit
+                raise InputError(
+                    f"{where}: joint {robot.joint_names[j]!r}: <numeric name={numeric!r}> value {float(values[j])!r} "
+                    "must be a positive number"
+                )
+
+
 def model_limits(robot) -> Limits:
     """The limits a compiled :class:`~pipeline.model.robot.Robot` states (see the module docstring)."""
     import mujoco
 
     m = robot.model
     n = robot.n
+    _check_model_ranges(robot)
     lo = {k: np.full(n, -np.inf) for k in KINDS}
     hi = {k: np.full(n, np.inf) for k in KINDS}
     source = {k: [""] * n for k in KINDS}
@@ -130,7 +192,12 @@ def model_limits(robot) -> Limits:
         if v:
             lo["velocity"][j], hi["velocity"][j] = -v, v
             source["velocity"][j] = "URDF velocity"
-    for kind, numeric in (("velocity", "joint_velocity_limit"), ("acceleration", "joint_acceleration_limit")):
+    numerics = (
+        ("velocity", "joint_velocity_limit"),
+        ("acceleration", "joint_acceleration_limit"),
+        ("jerk", "joint_jerk_limit"),
+    )
+    for kind, numeric in numerics:
         values = per_joint_numeric(m, numeric, n)
         if values is not None:
             for j in range(n):
@@ -177,6 +244,15 @@ def model_limits(robot) -> Limits:
     return Limits(robot.joint_names, robot.joint_kinds, lo, hi, source)
 
 
+def kinematically_unlimited(limits: Limits) -> tuple[str, ...]:
+    """The joints with neither a velocity nor an acceleration limit: in a least time their speed
+    is bounded by the torque limits alone (a model's torque reach is often far beyond what the
+    real arm's controller allows: a UR10e's base turns 90 degrees in 0.23 s on its torques, where
+    the real arm turns at 120 deg/s)."""
+    free = ~(limits.limited("velocity") | limits.limited("acceleration"))
+    return tuple(j for j, f in zip(limits.joints, free, strict=True) if f)
+
+
 def _state_independent(m, a: int) -> bool:
     import mujoco
 
@@ -185,17 +261,20 @@ def _state_independent(m, a: int) -> bool:
     return fixed and (not affine_bias or not np.any(m.actuator_biasprm[a, 1:3]))
 
 
-def apply_overrides(limits: Limits, overrides: dict[str, dict[str, tuple[float, float]]]) -> Limits:
-    """Replace bounds by the task's: ``{kind: {joint: (lo, hi)}}`` in SI units (``inf`` removes)."""
+def apply_overrides(
+    limits: Limits, overrides: dict[str, dict[str, tuple[float, float]]], source: str = "task"
+) -> Limits:
+    """Replace bounds by the task's (or another ``source``'s): ``{kind: {joint: (lo, hi)}}`` in SI
+    units (``inf`` removes)."""
     lo = {k: v.copy() for k, v in limits.lo.items()}
     hi = {k: v.copy() for k, v in limits.hi.items()}
-    source = {k: list(v) for k, v in limits.source.items()}
+    sources = {k: list(v) for k, v in limits.source.items()}
     for kind, rows in overrides.items():
         for name, (a, b) in rows.items():
             j = limits.joints.index(name)
             lo[kind][j], hi[kind][j] = a, b
-            source[kind][j] = "task" if math.isfinite(a) or math.isfinite(b) else ""
-    return replace(limits, lo=lo, hi=hi, source=source)
+            sources.setdefault(kind, [""] * limits.n)[j] = source if math.isfinite(a) or math.isfinite(b) else ""
+    return replace(limits, lo=lo, hi=hi, source=sources)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -302,12 +381,14 @@ def usage(
     dynamics,
     T: float,
     samples: int = USAGE_SAMPLES,
+    jerks: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> Usage:
     """How much of each limit the motion ``states`` (t -> (q, qd, qdd)) uses over ``[0, T]``.
 
     Each limited quantity's use is maximised on a uniform grid and refined between grid points by
     successive parabolic interpolation (the same search as the peak torques), so the maximum is
-    the continuous motion's, not a sampled one."""
+    the continuous motion's, not a sampled one. Jerks come from ``jerks`` (t -> (n, N)) where
+    given, else from the accelerations by second-order differences (:func:`_jerk_of`)."""
     from pipeline.problem.objectives import maxima
 
     kinds = [k for k in KINDS if np.any(limits.limited(k))]
@@ -322,6 +403,8 @@ def usage(
         out = {"position": z[0], "velocity": z[1], "acceleration": z[2]}
         if "torque" in kinds:
             out["torque"] = dynamics.torque(z[0], z[1], z[2])
+        if "jerk" in kinds:
+            out["jerk"] = jerks(t) if jerks is not None else _jerk_of(states, np.atleast_1d(t), T)
         return out
 
     for kind in kinds:
@@ -332,12 +415,41 @@ def usage(
     return Usage(limits, use, time, value)
 
 
+def _jerk_of(states: Callable[[np.ndarray], np.ndarray], t: np.ndarray, T: float) -> np.ndarray:
+    """The jerks ``(n, N)`` of a motion at ``t`` from its accelerations, by second-order
+    differences of step :data:`JERK_STEP` T within ``[0, T]`` (central inside, one-sided within a
+    step of an end: a rest-to-rest motion's jerk is often largest there). Their error, about
+    ``h^2 / 6`` times the fifth derivative and ``1e-16 |qdd| / h``, is some 1e-8 of the jerk on
+    smooth motions; across a knot of a spline whose jerk jumps they give a value between its two
+    sides."""
+    h = JERK_STEP * T
+    t = np.clip(np.asarray(t, dtype=float), 0.0, T)
+    fwd, bwd = t - h < 0.0, t + h > T
+    mid = ~(fwd | bwd)
+    out = np.empty((states(t[:1]).shape[1], len(t)))
+    if np.any(mid):
+        tm = t[mid]
+        out[:, mid] = (states(tm + h)[2] - states(tm - h)[2]) / (2.0 * h)
+    for side, sign in ((fwd, 1.0), (bwd & ~fwd, -1.0)):
+        if np.any(side):
+            ts = t[side]
+            a0, a1, a2 = (states(ts + sign * k * h)[2] for k in range(3))
+            out[:, side] = sign * (-3.0 * a0 + 4.0 * a1 - a2) / (2.0 * h)
+    return out
+
+
 def usage_of_samples(
-    limits: Limits, t: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, tau: np.ndarray | None
+    limits: Limits,
+    t: np.ndarray,
+    q: np.ndarray,
+    qd: np.ndarray,
+    qdd: np.ndarray,
+    tau: np.ndarray | None,
+    jerk: np.ndarray | None = None,
 ) -> Usage:
     """Use of each limit by a sampled motion (a simulation, a collocation mesh): the largest over
     the samples, which is what those samples show (no refinement between them)."""
-    values = {"position": q, "velocity": qd, "acceleration": qdd, "torque": tau}
+    values = {"position": q, "velocity": qd, "acceleration": qdd, "torque": tau, "jerk": jerk}
     use, time, value = {}, {}, {}
     for kind in KINDS:
         use[kind], time[kind], value[kind] = np.zeros(limits.n), np.zeros(limits.n), np.zeros(limits.n)

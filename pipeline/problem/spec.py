@@ -16,11 +16,10 @@ from pipeline.errors import InputError
 from pipeline.problem.actuators import Drives
 from pipeline.problem.objectives import OBJECTIVES
 from pipeline.problem.terms.limits import BOUND_KINDS  # rows of Bounds.lower / Bounds.upper
-from pipeline.ritz.expansion import FAMILIES, RECOMMENDED_FAMILY, Boundary, Expansion
+from pipeline.ritz.expansion import DEFAULT_BASE, FAMILIES, RECOMMENDED_FAMILY, Boundary, Expansion, family_of
 
 QUADRATURES = ("gauss-legendre", "romberg")
 HESSIANS = ("auto", "exact", "gauss-newton")
-DEFAULT_BASE = "cubic"  # meets any boundary velocities (the half-cosine needs them zero)
 AUTO = "auto"  # n_terms: chosen by the solver, see pipeline.solvers.ritz.solve
 # The default term count: automatic, so that a task file that names no count gets a motion
 # within AUTO_TERMS_RTOL of the continuous optimum whatever the arm and the motion (a fixed
@@ -37,6 +36,9 @@ AUTO_TERMS_RTOL = 1e-4
 # beyond it the scaled derivatives (1/T^2 ...) and quadrature lose every digit or overflow
 T_LIMIT = 1e5
 AUTO_TERMS_MAX = 1024  # terms per joint beyond which the automatic count gives up
+# s: the automatic terms do not start a count predicted to end past this (from the start of the
+# solve); a newcomer's default solve then ends in minutes with its estimated error, not in hours
+AUTO_TERMS_SECONDS = 300.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -60,6 +62,10 @@ class Bounds:
 
     def __post_init__(self) -> None:
         lo, hi = np.asarray(self.lower, dtype=float), np.asarray(self.upper, dtype=float)
+        if lo.ndim == 2 and lo.shape == hi.shape and lo.shape[0] == len(BOUND_KINDS) - 1:
+            # the rows before jerks had a row of their own: no jerk bound
+            lo = np.vstack([lo, np.full((1, lo.shape[1]), -np.inf)])
+            hi = np.vstack([hi, np.full((1, hi.shape[1]), np.inf)])
         if lo.ndim != 2 or lo.shape[0] != len(BOUND_KINDS) or lo.shape != hi.shape:
             raise InputError(f"bounds must have shape ({len(BOUND_KINDS)}, joints), got {lo.shape} and {hi.shape}")
         if np.any(lo >= hi):
@@ -95,6 +101,7 @@ class ProgramSpec:
     peak_nodes: int = 101  # Chebyshev-Lobatto nodes for the peak objective's constraints
     hessian: str = "auto"  # Newton steps: "exact", "gauss-newton" (objective 1 only), "auto" (see MotionNLP)
     terms_rtol: float = AUTO_TERMS_RTOL  # n_terms = "auto": the relative change that ends the doubling
+    terms_seconds: float | None = AUTO_TERMS_SECONDS  # n_terms = "auto": the time allowed (None: no bound)
     bounds: Bounds | None = None  # pointwise bounds on the motion (None: none); see Limits.bounds()
     drives: Drives | None = None  # the drives' model (the electrical-energy objective needs it)
     constraints: tuple = ()  # further constraint terms (pipeline.problem.terms), after the bounds
@@ -106,6 +113,7 @@ class ProgramSpec:
             raise InputError(f"unknown objective {self.objective!r}: expected one of {', '.join(OBJECTIVES)}")
         if self.terms not in FAMILIES:
             raise InputError(f"unknown term family {self.terms!r}: expected one of {', '.join(FAMILIES)}")
+        family_of(self.terms, self.base)  # a family the base can take (the quintic: clamped ones)
         if self.quadrature not in QUADRATURES:
             raise InputError(f"unknown quadrature {self.quadrature!r}: expected one of {', '.join(QUADRATURES)}")
         if not (math.isfinite(self.T) and self.T > 0):
@@ -141,3 +149,8 @@ class ProgramSpec:
 def states(spec: ProgramSpec, weights: np.ndarray, T: float, t: np.ndarray) -> np.ndarray:
     """Joint positions, velocities, accelerations of a program at times t: ``(3, n, N)``."""
     return spec.expansion().evaluate(weights, T, t)
+
+
+def jerks(spec: ProgramSpec, weights: np.ndarray, T: float, t: np.ndarray) -> np.ndarray:
+    """Joint jerks (third time derivatives) of a program at times t: ``(n, N)``."""
+    return spec.expansion().jerk(weights, T, t)

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from functools import cached_property, lru_cache
 
 import numpy as np
-from numpy.polynomial import Legendre
+from numpy.polynomial import Legendre, Polynomial
 from numpy.polynomial import polynomial as P
 
 from pipeline.errors import InputError
@@ -142,6 +142,26 @@ class ScaledBasis:
     def dT_t(self) -> np.ndarray:
         e = self._e
         return self._combined(self._T ** (e - 1) * (e * self._g[:3] - self._s * self._g[1:4]))
+
+    # the third time derivative (the jerk), ``T**(p-3) g'''(s)``, and its T derivatives at fixed s:
+    # ``(F, N)``, or ``(n, N)`` combined; only a jerk bound reads them
+    def _jerk_part(self, k: int) -> np.ndarray:
+        e = self._e[0] - 3.0  # (F, 1)
+        factor = {0: 1.0, 1: e, 2: e * (e - 1.0)}[k]
+        a = factor * self._T ** (e - k) * self._g[3]
+        return a if self._coef is None else np.einsum("pk,pi->ik", a, self._coef)
+
+    @cached_property
+    def jerk(self) -> np.ndarray:
+        return self._jerk_part(0)
+
+    @cached_property
+    def jerk_dT(self) -> np.ndarray:
+        return self._jerk_part(1)
+
+    @cached_property
+    def jerk_d2T(self) -> np.ndarray:
+        return self._jerk_part(2)
 
 
 def _trig_shape(j: int, s: np.ndarray) -> np.ndarray:
@@ -289,23 +309,161 @@ FAMILIES: dict[str, TermFamily] = {
         lambda j: 0,
     ),
 }
+# ---------------------------------------------------------------------------------------------
+# Families clamped to zero acceleration at both ends (the quintic base)
+# ---------------------------------------------------------------------------------------------
+# Term families that vanish with their velocity and acceleration at both ends, for the quintic
+# base (which meets positions, velocities and accelerations): with them every weight keeps the
+# boundary accelerations too, so a rest-to-rest motion starts and stops without a step in
+# acceleration (what a controller on a real arm can follow).
+#
+# * ``legendre``: ``g_j'' = c_n s (1 - s) P_n'(2s - 1)``, n = j + 2 >= 3, integrated twice from 0:
+#   ``s (1 - s) P_n'`` is orthogonal to 1 and s on [0, 1] (integrate by parts: it is
+#   ``-(d/ds)[s (1 - s)] P_n`` against them, of degree 1 and 2 < n), so ``g_j`` and ``g_j'`` vanish
+#   at 1; it vanishes at both ends itself. The accelerations are normalised to unit L2 norm.
+#   Complete in the space of motions with those boundary values (every such polynomial motion).
+# * ``bspline``: clamped quintic B-splines on ``m + 1`` uniform elements without the three end
+#   functions at each end (the only ones with a value, slope or curvature at an end).
+# * ``poly``: thesis Eq. 20 one order higher at each end, ``t^(2+j) (T-t)^3``.
+#
+# The thesis's ``trig`` and ``harmonic`` terms have accelerations at the ends and no such variant.
+
+
+@lru_cache(maxsize=64)
+def _clamped_legendre_term(j: int) -> tuple[Legendre, ...]:
+    # in the Legendre basis throughout: a power-basis polynomial of degree 20 loses every digit
+    n = j + 2
+    bubble = Legendre.cast(Polynomial([0.0, 1.0, -1.0]), domain=[0.0, 1.0])  # s (1 - s)
+    phi = bubble * Legendre.basis(n, domain=[0.0, 1.0]).deriv()
+    x, w = np.polynomial.legendre.leggauss(2 * n + 4)
+    phi = phi / np.sqrt(float(np.sum(0.5 * w * phi(0.5 * (x + 1.0)) ** 2)))
+    g = phi.integ(2, lbnd=0.0)
+    return (g, *(g.deriv(k) for k in range(1, MAX_ORDER + 1)))
+
+
+def _clamped_legendre_shape(j: int, s: np.ndarray) -> np.ndarray:
+    return np.stack([f(s) for f in _clamped_legendre_term(j)])
+
+
+def _clamped_poly_shape(j: int, s: np.ndarray) -> np.ndarray:
+    # t^(2+j) (T-t)^3 = T^(5+j) s^(2+j) (1-s)^3
+    coef = np.zeros(j + 6)
+    coef[j + 2 : j + 6] = (1.0, -3.0, 3.0, -1.0)
+    return _poly_derivatives(coef, s)
+
+
+def _clamped_bspline_breakpoints(m: int) -> np.ndarray:
+    """Element edges of the m-term family: ``m + 1`` uniform elements."""
+    return np.linspace(0.0, 1.0, m + 2)
+
+
+def _clamped_bspline_shapes(m: int, s: np.ndarray) -> np.ndarray:
+    from scipy.interpolate import BSpline  # half a second to import: only when used
+
+    p = BSPLINE_DEGREE
+    inner = _clamped_bspline_breakpoints(m)[1:-1]
+    knots = np.concatenate([np.zeros(p + 1), inner, np.ones(p + 1)])
+    s = np.clip(np.asarray(s, dtype=float), 0.0, 1.0)
+    count = len(knots) - p - 1  # m + 6
+    out = np.empty((MAX_ORDER + 1, m, len(s)))
+    spl = BSpline(knots, np.eye(count), p, extrapolate=False)
+    for k in range(MAX_ORDER + 1):
+        out[k] = np.nan_to_num(spl(s, nu=k)).T[3 : count - 3]
+    return out
+
+
+@lru_cache(maxsize=32)
+def _clamped_bspline_refinement(m: int, m_new: int) -> np.ndarray:
+    s = np.linspace(0.0, 1.0, 8 * max(m, m_new) + 17)
+    old, new = _clamped_bspline_shapes(m, s)[0], _clamped_bspline_shapes(m_new, s)[0]
+    R, *_ = np.linalg.lstsq(new.T, old.T, rcond=None)
+    return R
+
+
+def _clamped_bspline_refine(c: np.ndarray, m_new: int) -> np.ndarray:
+    if c.shape[1] == 0:
+        return np.zeros((c.shape[0], m_new))
+    return c @ _clamped_bspline_refinement(c.shape[1], m_new).T
+
+
+CLAMPED_FAMILIES: dict[str, TermFamily] = {
+    "legendre": TermFamily(
+        "legendre/clamped",
+        "T^2 times the double integral of s (1 - s) P_n'(2s - 1): zero velocity and acceleration at both ends",
+        _per_term(_clamped_legendre_shape),
+        lambda j: 2,
+    ),
+    "poly": TermFamily(
+        "poly/clamped",
+        "t^(2+j) (T-t)^3: thesis Eq. 20 with zero acceleration at both ends",
+        _per_term(_clamped_poly_shape),
+        lambda j: 5 + j,
+    ),
+    "bspline": TermFamily(
+        "bspline/clamped",
+        "clamped quintic B-splines on m + 1 uniform elements without the three end functions at each end",
+        _clamped_bspline_shapes,
+        lambda j: 0,
+        breakpoints=_clamped_bspline_breakpoints,
+        first_terms=7,  # 8 elements
+        next_terms=lambda m: 2 * m + 1,  # the elements double: each space contains the last
+        refine=_clamped_bspline_refine,
+    ),
+}
+
+
 RECOMMENDED_FAMILY = "legendre"
 
-BASES = ("half-cosine", "cubic")
+# the thesis's bases (half-cosine: the appendix's; cubic: Eq. 18) meet positions and velocities;
+# the quintic also the accelerations, and its families' terms vanish with theirs (CLAMPED_FAMILIES)
+BASES = ("half-cosine", "cubic", "quintic")
+DEFAULT_BASE = "quintic"
 
 
 @dataclass(frozen=True)
 class Boundary:
-    """Boundary conditions per joint, SI units (rad, rad/s; m, m/s for slides)."""
+    """Boundary conditions per joint, SI units (rad, rad/s, rad/s^2; m, m/s, m/s^2 for slides);
+    the accelerations (zero by default) only the quintic base meets."""
 
     q0: np.ndarray
     qT: np.ndarray
     qd0: np.ndarray
     qdT: np.ndarray
+    qdd0: np.ndarray | None = None
+    qddT: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        for key in ("qdd0", "qddT"):
+            if getattr(self, key) is None:
+                object.__setattr__(self, key, np.zeros(len(self.q0)))
 
     @property
     def n(self) -> int:
         return len(self.q0)
+
+    @property
+    def accelerations_given(self) -> bool:
+        """Whether a boundary acceleration is not zero (the thesis's bases meet none)."""
+        return bool(np.any(self.qdd0 != 0) or np.any(self.qddT != 0))
+
+
+def family_of(name: str, base: str) -> TermFamily:
+    """The term family ``name`` as the base needs it: the quintic base takes the family whose
+    terms also vanish with their acceleration at both ends.
+
+    Raises:
+        InputError: an unknown family, or one with no such variant under the quintic base.
+    """
+    if name not in FAMILIES:
+        raise InputError(f"unknown term family {name!r}: expected one of {', '.join(FAMILIES)}")
+    if base != "quintic":
+        return FAMILIES[name]
+    if name not in CLAMPED_FAMILIES:
+        raise InputError(
+            f'term family {name!r} (the thesis\'s) has accelerations at the ends, which base "quintic" keeps at '
+            f'their boundary values: use terms = {" or ".join(map(repr, CLAMPED_FAMILIES))}, or base = "cubic"'
+        )
+    return CLAMPED_FAMILIES[name]
 
 
 def _half_cosine_shapes(s: np.ndarray) -> np.ndarray:
@@ -316,6 +474,19 @@ def _half_cosine_shapes(s: np.ndarray) -> np.ndarray:
     one = np.zeros_like(rise)
     one[0] = 1.0
     return np.stack([one - rise, rise], axis=1)  # (4, 2, N)
+
+
+def _quintic_shapes(s: np.ndarray) -> np.ndarray:
+    # the quintic Hermite functions: q0 H0 + qT H1 + T qd0 H2 + T qdT H3 + T^2 qdd0 H4 + T^2 qddT H5
+    coefs = [
+        [1.0, 0.0, 0.0, -10.0, 15.0, -6.0],
+        [0.0, 0.0, 0.0, 10.0, -15.0, 6.0],
+        [0.0, 1.0, 0.0, -6.0, 8.0, -3.0],
+        [0.0, 0.0, 0.0, -4.0, 7.0, -3.0],
+        [0.0, 0.0, 0.5, -1.5, 1.5, -0.5],
+        [0.0, 0.0, 0.0, 0.5, -1.0, 0.5],
+    ]
+    return np.stack([_poly_derivatives(np.array(c), s) for c in coefs], axis=1)  # (4, 6, N)
 
 
 def _hermite_shapes(s: np.ndarray) -> np.ndarray:
@@ -340,8 +511,12 @@ class Expansion:
     def __init__(self, boundary: Boundary, base: str, family: str, m: int):
         if base not in BASES:
             raise InputError(f"unknown base {base!r}: expected one of {', '.join(BASES)}")
-        if family not in FAMILIES:
-            raise InputError(f"unknown term family {family!r}: expected one of {', '.join(FAMILIES)}")
+        fam = family_of(family, base)
+        if boundary.accelerations_given and base != "quintic":
+            raise InputError(
+                f'base "{base}" meets positions and velocities, not the boundary accelerations given '
+                '(qdd0, qddT): use base = "quintic"'
+            )
         if m < 0:
             raise InputError(f"number of terms must be >= 0, got {m}")
         if base == "half-cosine" and (np.any(boundary.qd0 != 0) or np.any(boundary.qdT != 0)):
@@ -351,7 +526,7 @@ class Expansion:
             )
         self.boundary = boundary
         self.base = base
-        self.family = FAMILIES[family]
+        self.family = fam
         self.m = m
         self.n = boundary.n
 
@@ -367,6 +542,9 @@ class Expansion:
         if self.base == "half-cosine":
             g = cached_shapes(self.base, 2, s, lambda m, s: _half_cosine_shapes(s))  # for q0, qT
             return g, np.zeros(2), np.stack([b.q0, b.qT])
+        if self.base == "quintic":
+            g = cached_shapes(self.base, 6, s, lambda m, s: _quintic_shapes(s))
+            return g, np.array([0.0, 0.0, 1.0, 1.0, 2.0, 2.0]), np.stack([b.q0, b.qT, b.qd0, b.qdT, b.qdd0, b.qddT])
         g = cached_shapes(self.base, 4, s, lambda m, s: _hermite_shapes(s))
         return g, np.array([0.0, 0.0, 1.0, 1.0]), np.stack([b.q0, b.qT, b.qd0, b.qdT])
 
@@ -399,6 +577,12 @@ class Expansion:
         s = np.atleast_1d(np.asarray(t, dtype=float)) / T
         c = np.asarray(c, dtype=float).reshape(self.n, self.m)
         return self.base_basis(s, T).value + np.einsum("ij,djk->dik", c, self.term_basis(s, T).value)
+
+    def jerk(self, c: np.ndarray, T: float, t: np.ndarray) -> np.ndarray:
+        """Joint jerks (third time derivatives) at times ``t``: shape ``(n, N)``."""
+        s = np.atleast_1d(np.asarray(t, dtype=float)) / T
+        c = np.asarray(c, dtype=float).reshape(self.n, self.m)
+        return self.base_basis(s, T).jerk + c @ self.term_basis(s, T).jerk
 
     def dT_fixed_t(self, c: np.ndarray, T: float, t: np.ndarray) -> np.ndarray:
         """Derivative of :meth:`evaluate` with respect to T at fixed times: ``(3, n, N)``."""

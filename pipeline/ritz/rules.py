@@ -37,6 +37,11 @@ ELEMENT_NODES = 4
 ELEMENT_NODES_MAX = 64  # nodes per element beyond which the starting motion's rule is not refined
 ELEMENT_CONSTRAINT_POINTS = 4  # Chebyshev-Lobatto points per element (at least) for peak / bounds
 RULE_ROUNDS = 6  # times a solve is repeated on a finer rule before the rule counts as not settled
+# A window is a short stretch where the integrand changes fast (a joint with dry friction passing
+# through rest: its smooth Coulomb torque turns over within a velocity band, see
+# pipeline.model.friction): its own panel of at least this many Gauss-Legendre nodes
+WINDOW_NODES = 12
+Windows = tuple[tuple[float, float], ...]  # (start, end) in normalised time, disjoint and sorted
 
 
 def auto_nodes(spec: ProgramSpec, fixed: int = 0) -> int:
@@ -59,16 +64,33 @@ def auto_nodes(spec: ProgramSpec, fixed: int = 0) -> int:
     return 24 + per_term * spec.n_terms
 
 
-def integral_rule(spec: ProgramSpec, size: int | None = None, fixed: int = 0) -> quadrature.Rule:
+def integral_rule(spec: ProgramSpec, size: int | None = None, fixed: int = 0, windows: Windows = ()) -> quadrature.Rule:
     """The rule of an integral objective: Romberg at a level, Gauss-Legendre with N nodes, or
-    (families of local support) Gauss-Legendre with N nodes on each element."""
+    (families of local support) Gauss-Legendre with N nodes on each element; with ``windows``,
+    a composite rule whose panels end at the elements' and the windows' edges: a window gets a
+    panel of its own (at least :data:`WINDOW_NODES` nodes, growing with the size), every other
+    panel the rule's density (N per unit of normalised time, or per element)."""
     if spec.quadrature == "romberg":
         return quadrature.romberg(size if size is not None else quadrature.ROMBERG_MIN_LEVEL)
     size = size if size is not None else auto_nodes(spec, fixed)
     edges = spec.expansion().breakpoints()
-    if edges is not None:
-        return quadrature.element_gauss(edges, size)
-    return quadrature.gauss_legendre(size)
+    if not windows:
+        if edges is not None:
+            return quadrature.element_gauss(edges, size)
+        return quadrature.gauss_legendre(size)
+    base = np.array([0.0, 1.0]) if edges is None else np.asarray(edges, dtype=float)
+    cuts = np.unique(np.clip(np.concatenate([base, np.ravel(windows)]), 0.0, 1.0))
+    lo, hi = cuts[:-1], cuts[1:]
+    mid = 0.5 * (lo + hi)
+    inside = np.zeros(len(mid), dtype=bool)
+    for a, b in windows:
+        inside |= (mid > a) & (mid < b)
+    # per unit length: N for a global rule, N per element for a local family
+    element = np.diff(base)[np.clip(np.searchsorted(base, mid) - 1, 0, len(base) - 2)]
+    density = size / element
+    window = max(WINDOW_NODES, size if edges is not None else size // 2)
+    orders = np.where(inside, window, np.maximum(2, np.ceil(density * (hi - lo)))).astype(int)
+    return quadrature.panel_gauss(cuts, orders, f"{'element' if edges is not None else 'gauss'}-{size}+{len(windows)}w")
 
 
 def constraint_nodes(spec: ProgramSpec) -> np.ndarray:

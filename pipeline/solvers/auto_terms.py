@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from pipeline.problem.spec import AUTO_TERMS_MAX, ProgramSpec
-from pipeline.ritz.expansion import FAMILIES
+from pipeline.ritz.expansion import family_of
 from pipeline.solvers import sumt
 from pipeline.solvers.result import ProgramResult
 from pipeline.status import SolveStatus
@@ -37,7 +37,7 @@ def solve_auto(
     """``n_terms = "auto"``: solves with the family's growing term counts, each warm from the
     last, until the estimated error of the last optimum (:func:`terms_error_estimate`) is at
     most ``spec.terms_rtol`` (see :func:`solve`)."""
-    fam = FAMILIES[spec.terms]
+    fam = family_of(spec.terms, spec.base)
     m = fam.first_terms
     T_first = spec.T if T0 is None else float(T0)
     c_start = None if c0 is None else fam.refined(np.atleast_2d(np.asarray(c0, dtype=float)), m)
@@ -45,11 +45,16 @@ def solve_auto(
     history: list[dict] = []
     iterations = outer = 0
     violation = math.inf  # the least violation of the last count whose limits could not be met
+    seconds: list[float] = []  # each count's own solve time
     while True:
+        began = time.perf_counter()
         r = solve(replace(spec, n_terms=m), dyn, c_start, T_start, options, engine)
+        seconds.append(time.perf_counter() - began)
         iterations += r.iterations
         outer += r.outer_iterations
-        history.append({"n_terms": m, "objective_value": r.objective_value, "status": r.status.value})
+        history.append(
+            {"n_terms": m, "objective_value": r.objective_value, "status": r.status.value, "seconds": seconds[-1]}
+        )
         status, message = r.status, r.message
         if "least_violation" in r.extra:
             history[-1]["least_violation"] = r.extra["least_violation"]
@@ -80,9 +85,23 @@ def solve_auto(
                 )
             if estimate is not None and estimate <= spec.terms_rtol:
                 break
+            said = "not yet estimated" if estimate is None else f"estimated relative error {estimate:.2g}"
             if m_next > AUTO_TERMS_MAX:
-                status = SolveStatus.MAX_ITERATIONS
-                message = f"the optimum does not settle to {spec.terms_rtol:g} within {AUTO_TERMS_MAX} terms"
+                status = SolveStatus.TERMS_NOT_SETTLED
+                message = (
+                    f"the optimum does not settle to {spec.terms_rtol:g} within {AUTO_TERMS_MAX} terms "
+                    f"({said} with {m})"
+                )
+                break
+            predicted = predicted_seconds(seconds)
+            elapsed = time.perf_counter() - t_start
+            if spec.terms_seconds is not None and elapsed + predicted > spec.terms_seconds:
+                status = SolveStatus.TERMS_NOT_SETTLED
+                message = (
+                    f"automatic terms stopped at {m} per joint, {said} (asked {spec.terms_rtol:g}): {m_next} terms "
+                    f"would take about {predicted:.0f} s more, past the {spec.terms_seconds:g} s allowed "
+                    f"(terms_seconds, --terms-seconds; or fix n_terms)"
+                )
                 break
         c_start = fam.refined(r.weights, m_next)
         T_start = _next_T_start(spec, r.T, T_start)
@@ -104,6 +123,18 @@ def solve_auto(
             "terms_history": history,
         },
     )
+
+
+def predicted_seconds(seconds: Sequence[float]) -> float:
+    """The next (doubled) count's solve time from the counts' times so far: the last one times
+    its growth over the one before, at least 4 (a doubled count doubles the nodes and the
+    unknowns, so the Jacobians' cost at least fourfold) and at most 32 (measured: 2.8 from 32 to
+    64 Legendre terms on the FR3 with its friction, then 30 from 64 to 128, 35 s to 1025 s: a
+    prediction, not a bound)."""
+    if not seconds:
+        return 0.0
+    growth = seconds[-1] / seconds[-2] if len(seconds) > 1 and seconds[-2] > 0 else 4.0
+    return seconds[-1] * min(max(growth, 4.0), 32.0)
 
 
 def _next_T_start(spec: ProgramSpec, T: float, previous: float) -> float:

@@ -21,9 +21,9 @@ acceleration ``qdd`` as the control, on ``N`` uniform mesh points in normalised 
   consistent fourth-order approximation of the integral (the value converges as ``h^4``,
   :data:`SCHEME_ORDER`), and the epigraph forms of ``abs`` and ``peak`` are exact at every
   collocation point because Simpson's weights are positive;
-* the accelerations are free at both ends, as in the Ritz problem: only ``q`` and ``qd`` have
-  boundary conditions. (A scheme with jerk as control and ``qdd`` as state would have to leave
-  the ends of ``qdd`` free too; it gains nothing here and is one order lower with trapezoids.)
+* the accelerations are the Ritz problem's at both ends: free under the thesis's bases (only
+  ``q`` and ``qd`` have boundary conditions), given (``qdd0``, ``qddT``) under the quintic base,
+  whose motions meet them; both are rows on the control ``a`` at the end points.
 
 Per interval ``k`` (nodes ``k``, ``k+1``, midpoint ``m``, step ``h = 1/(N-1)`` in s) the defects are
 ``x_{k+1} - x_k - h/6 (f_k + 4 f_m + f_{k+1}) = 0`` and
@@ -251,7 +251,7 @@ def _point_functions(robot: Robot) -> tuple[dict[str, ca.Function], Any]:
     }, arm
 
 
-def _build(robot: Robot, terms: list[Term], free_T: bool, N: int) -> _Transcription:
+def _build(robot: Robot, terms: list[Term], free_T: bool, N: int, accelerations: bool) -> _Transcription:
     start = time.perf_counter()
     fns, arm = _point_functions(robot)
     n, M, h = robot.n, 2 * N - 1, 1.0 / (N - 1)
@@ -262,9 +262,9 @@ def _build(robot: Robot, terms: list[Term], free_T: bool, N: int) -> _Transcript
     # 6-joint arm at N = 100): there the point functions stay SX and are mapped in an MX graph.
     sym = ca.MX if n >= MX_JOINTS else ca.SX
     Q, V, A = (sym.sym(name, n, M) for name in ("Q", "V", "A"))
-    params = sym.sym("p", 4 * n + (0 if free_T else 1) + 1)
-    q0, qT, qd0, qdT = (params[k * n : (k + 1) * n] for k in range(4))
-    T = sym.sym("T") if free_T else params[4 * n]
+    params = sym.sym("p", 6 * n + (0 if free_T else 1) + 1)
+    q0, qT, qd0, qdT, qdd0, qddT = (params[k * n : (k + 1) * n] for k in range(6))
+    T = sym.sym("T") if free_T else params[6 * n]
     scale = params[-1]  # 1 / |objective at the start|: IPOPT's tolerances become relative
     w = ca.DM(simpson_weights(N)).T  # (1, M)
     points = Points(sym, n, M, Q, V, A, T, w, fns["tau"].map(M)(Q, V, A, T), fns, arm)
@@ -299,6 +299,8 @@ def _build(robot: Robot, terms: list[Term], free_T: bool, N: int) -> _Transcript
         Q[:, -1] - qT,
         V[:, 0] - T * qd0,
         V[:, -1] - T * qdT,
+        # the quintic base's problem: the accelerations at both ends are given too
+        *([A[:, 0] - T**2 * qdd0, A[:, -1] - T**2 * qddT] if accelerations else []),
     ]
     g = ca.vertcat(*equalities, *rows)
     x = ca.vertcat(*variables)
@@ -316,13 +318,15 @@ def _build(robot: Robot, terms: list[Term], free_T: bool, N: int) -> _Transcript
     )
 
 
-def _transcription(robot: Robot, terms: list[Term], free_T: bool, N: int) -> tuple[_Transcription, bool]:
+def _transcription(
+    robot: Robot, terms: list[Term], free_T: bool, N: int, accelerations: bool
+) -> tuple[_Transcription, bool]:
     """The cached NLP for this structure, built if needed; and whether it was reused."""
-    key = (model_fingerprint(robot), free_T, N, tuple(t.collocation_key() for t in terms))
+    key = (model_fingerprint(robot), free_T, N, accelerations, tuple(t.collocation_key() for t in terms))
     if key in _SOLVERS:
         _SOLVERS.move_to_end(key)
         return _SOLVERS[key], True
-    tr = _build(robot, terms, free_T, N)
+    tr = _build(robot, terms, free_T, N, accelerations)
     _SOLVERS[key] = tr
     if len(_SOLVERS) > _CACHE_SIZE:
         _SOLVERS.popitem(last=False)
@@ -437,7 +441,7 @@ def collocate(
         raise InputError(f"T_max = {spec.T_max} s must exceed T_min = {spec.T_min} s")
 
     terms = program_terms(spec)
-    tr, reused = _transcription(robot, terms, spec.free_T, nodes)
+    tr, reused = _transcription(robot, terms, spec.free_T, nodes, spec.base == "quintic")
     n, M = robot.n, tr.points
     s = np.linspace(0.0, 1.0, M)
     T_guess = T0 if spec.free_T else spec.T
@@ -464,7 +468,7 @@ def collocate(
             ubx.append(v.ubx)
     x0 = np.concatenate([np.asarray(v, dtype=float) for v in x0])
 
-    p = np.concatenate([b.q0, b.qT, b.qd0, b.qdT, [] if spec.free_T else [spec.T], [1.0]])
+    p = np.concatenate([b.q0, b.qT, b.qd0, b.qdT, b.qdd0, b.qddT, [] if spec.free_T else [spec.T], [1.0]])
     J0 = float(tr.objective_fn(x0, p))
     # energy with no damping is the same for every motion, possibly 0: any scale will do
     p[-1] = 1.0 / abs(J0) if abs(J0) > 0 else 1.0

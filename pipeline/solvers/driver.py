@@ -14,17 +14,19 @@ from pipeline.errors import InputError
 from pipeline.problem.program import check_program, program_terms
 from pipeline.problem.spec import ProgramSpec
 from pipeline.problem.terms import Term
-from pipeline.ritz.expansion import FAMILIES
+from pipeline.ritz import quadrature
+from pipeline.ritz.expansion import family_of
 from pipeline.ritz.rules import RULE_ROUNDS, auto_nodes, constraint_nodes, integral_rule, settled
 from pipeline.solvers import sumt
 from pipeline.solvers.auto_terms import solve_auto
-from pipeline.solvers.engine import CompiledNLP, blas_threads, python_reason, use_compiled
+from pipeline.solvers.engine import CompiledNLP, blas_threads, python_reason, use_compiled, warm_up
 from pipeline.solvers.exchange import EXCHANGE_ROUNDS, exchange
 from pipeline.solvers.nlp import MotionNLP
 from pipeline.solvers.result import ProgramResult, objective_value, peak_samples
 from pipeline.solvers.settling import (
     ABS_VALUE_RTOL,
     doubled_terms,
+    friction_windows,
     presettled_size,
     romberg_level,
     rule_rtol,
@@ -72,13 +74,33 @@ def solve(
     Newton loop). Both solve the same NLP: the tests compare them.
 
     ``log``: called with one line per term count tried (``n_terms = "auto"``: progress).
+
+    The compiled libraries the solve runs on load (or, the first time for a model, compile)
+    before its clock starts (:func:`~pipeline.solvers.engine.warm_up`): ``solve_seconds`` is the
+    solve's, the same in a fresh process as in one that has solved before.
     """
+    check_program(spec)  # a program that cannot be posed is refused before anything compiles
+    warm_up(dyn)
+    _first_rules(spec)
     t_start = time.perf_counter()
     if spec.auto_terms:
-        with blas_threads(spec.boundary.n * FAMILIES[spec.terms].first_terms + 2):
+        with blas_threads(spec.boundary.n * family_of(spec.terms, spec.base).first_terms + 2):
             return solve_auto(solve, spec, dyn, c0, T0, options, engine, t_start, log)
     with blas_threads(spec.boundary.n * spec.n_terms + 2):
         return _solve(spec, dyn, c0, T0, options, engine, t_start)
+
+
+def _first_rules(spec: ProgramSpec) -> None:
+    """Build the Gauss-Legendre rules the first solve starts with and checks by doubling: problem
+    data, cached per node count (as collocation builds its NLP outside its solve time), so that a
+    fresh process's solve time is its steady state's."""
+    first = spec if not spec.auto_terms else replace(spec, n_terms=family_of(spec.terms, spec.base).first_terms)
+    terms = program_terms(first)
+    if spec.quadrature != "gauss-legendre" or not any(t.integral for t in terms):
+        return
+    size = auto_nodes(first, max(t.fixed_nodes for t in terms))
+    for nodes in (size, 2 * size):
+        quadrature.gauss_legendre(nodes)
 
 
 def memory_need(spec: ProgramSpec) -> budget.Need:
@@ -123,12 +145,16 @@ def _solve(spec, dyn, c0, T0, options, engine, t_start) -> ProgramResult:
     samples = peak_samples(run_spec) if constrained else 0
     romberg = integral and run_spec.quadrature == "romberg"
 
-    rule, size = None, 0
+    rule, size, windows = None, 0, ()
+    # joints with dry friction turn their torque over within a speed band of rest: the rule gets a
+    # window there, placed again after every solve (the reversals move with the motion)
+    windowed = integral and not romberg and doubled and bool(np.any(getattr(dyn, "coulomb", 0.0)))
     if integral:
         size = romberg_level(run_spec, dyn, terms, c0, T0) if romberg else auto_nodes(run_spec, fixed)
         if not romberg and not run_spec.nodes and run_spec.expansion().breakpoints() is not None:
             size = presettled_size(run_spec, dyn, terms, c0, T0, size, compiled)
-        rule = integral_rule(run_spec, size, fixed)
+        windows = friction_windows(run_spec, dyn, c0, T0)[0] if windowed else ()
+        rule = integral_rule(run_spec, size, fixed, windows)
     extra_nodes = constraint_nodes(run_spec) if constrained else np.zeros(0)
 
     def build(rule, extra_nodes) -> MotionNLP:
@@ -155,7 +181,7 @@ def _solve(spec, dyn, c0, T0, options, engine, t_start) -> ProgramResult:
         if res.status is SolveStatus.INFEASIBLE:
             break  # a finer rule or more nodes only add to a problem phase 1 could not meet
         c, T, _e = nlp.split(res.x)
-        needed = size
+        needed, next_windows = size, windows
         if romberg:
             needed = romberg_level(run_spec, dyn, terms, c, T)
         elif "accurate" in checks:
@@ -166,10 +192,23 @@ def _solve(spec, dyn, c0, T0, options, engine, t_start) -> ProgramResult:
             # the coarse value is the one just minimised where the objective is these integrals
             only = all(not t.objective or t in doubled for t in terms)
             coarse = (
-                float(res.f) if (res.converged and only) else rule_value(run_spec, dyn, doubled, c, T, size, compiled)
+                float(res.f)
+                if (res.converged and only)
+                else rule_value(run_spec, dyn, doubled, c, T, size, compiled, windows)
             )
-            fine = rule_value(run_spec, dyn, doubled, c, T, 2 * size, compiled)
-            needed = size if settled(coarse, fine, rule_rtol(doubled, T, fine)) else 2 * size
+            next_windows, smoothing = friction_windows(run_spec, dyn, c, T) if windowed else ((), 0.0)
+            fine = rule_value(run_spec, dyn, doubled, c, T, 2 * size, compiled, next_windows)
+            rtol = rule_rtol(doubled, T, fine, smoothing)
+            if not settled(coarse, fine, rtol):
+                # the windows moved with the reversals, or the rule is too coarse: a finer one only
+                # where the rule of this size on the new windows is not yet the doubled one's value
+                moved = next_windows != windows
+                same = moved and settled(
+                    rule_value(run_spec, dyn, doubled, c, T, size, compiled, next_windows), fine, rtol
+                )
+                needed = size if same else 2 * size
+            else:
+                next_windows = windows
         new = np.zeros(0)
         if constrained:
             variables = [res.x[sl] for sl in nlp.var_slices]
@@ -177,10 +216,11 @@ def _solve(spec, dyn, c0, T0, options, engine, t_start) -> ProgramResult:
             reports = {}
             for term, w in zip(terms, worst, strict=True):
                 reports.update(term.report(w) if term.constrained else {})
-        if needed == size and not new.size:
+        if needed == size and next_windows == windows and not new.size:
             check = SolveStatus.CONVERGED
             break
-        if needed != size and (run_spec.nodes or round_ >= RULE_ROUNDS):
+        moved = next_windows != windows  # the reversals moved: a rule of the same size elsewhere
+        if (needed != size and (run_spec.nodes or round_ >= RULE_ROUNDS)) or (moved and round_ >= RULE_ROUNDS):
             check = SolveStatus.QUADRATURE_NOT_SETTLED
             message = f"the quadrature rule ({rule.name}) does not settle: doubling it changes the value"
             break
@@ -191,8 +231,8 @@ def _solve(spec, dyn, c0, T0, options, engine, t_start) -> ProgramResult:
             )
             break
         if integral:
-            size = needed
-            rule = integral_rule(run_spec, size, fixed)
+            size, windows = needed, next_windows
+            rule = integral_rule(run_spec, size, fixed, windows)
         extra_nodes = np.unique(np.concatenate([extra_nodes, new / T]))
         nlp = build(rule, extra_nodes)
         res = minimize(nlp, nlp.start(c, T, RESTART_MARGIN), options, previous=res)

@@ -27,29 +27,47 @@ _THREADPOOLS = None
 _LIMITED = False  # inside a blas_threads block (nested ones cost nothing)
 
 
+def _blas_pools() -> list | None:
+    """The BLAS thread pools of this process (found once: threadpoolctl scans the loaded
+    libraries, tens of milliseconds), or None without threadpoolctl."""
+    global _THREADPOOLS
+    if _THREADPOOLS is None:
+        try:
+            from threadpoolctl import ThreadpoolController
+        except ImportError:  # an optional speed-up: without it, the BLAS's own default
+            return None
+        _THREADPOOLS = [lc for lc in ThreadpoolController().lib_controllers if lc.user_api == "blas"]
+    return _THREADPOOLS
+
+
+def warm_up(dyn) -> None:
+    """Load once per process what every solve of ``dyn`` uses, so that the first solve's time is
+    the steady state's: the compiled kernels (built on first use of a model), the compiled SUMT
+    stage for its joint count, and the BLAS thread pools. Called by
+    :func:`pipeline.solvers.driver.solve` before its clock starts (a no-op once loaded)."""
+    _blas_pools()
+    kernels = getattr(dyn, "kernels", None)
+    if kernels is not None:
+        compiled.available(kernels)
+
+
 @contextlib.contextmanager
 def blas_threads(variables: int):
     """One BLAS thread for a problem of fewer than BLAS_THREADS_MIN_VARIABLES variables."""
-    global _THREADPOOLS, _LIMITED
-    if variables >= BLAS_THREADS_MIN_VARIABLES or _LIMITED:
+    global _LIMITED
+    pools = None if variables >= BLAS_THREADS_MIN_VARIABLES or _LIMITED else _blas_pools()
+    if pools is None:
         yield
         return
-    try:
-        from threadpoolctl import ThreadpoolController
-    except ImportError:  # an optional speed-up: without it, the BLAS's own default
-        yield
-        return
-    if _THREADPOOLS is None:  # found once: scanning the loaded libraries takes milliseconds
-        _THREADPOOLS = [lc for lc in ThreadpoolController().lib_controllers if lc.user_api == "blas"]
-    previous = [lc.get_num_threads() for lc in _THREADPOOLS]
-    for lc in _THREADPOOLS:
+    previous = [lc.get_num_threads() for lc in pools]
+    for lc in pools:
         lc.set_num_threads(1)
     _LIMITED = True
     try:
         yield
     finally:
         _LIMITED = False
-        for lc, k in zip(_THREADPOOLS, previous, strict=True):
+        for lc, k in zip(pools, previous, strict=True):
             lc.set_num_threads(k)
 
 

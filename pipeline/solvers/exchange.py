@@ -8,7 +8,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from pipeline.problem.spec import ProgramSpec, states
+from pipeline.problem.spec import ProgramSpec, jerks, states
 from pipeline.problem.terms import Sample, Term
 
 EXCHANGE_ROUNDS = 8  # rounds of new nodes before a constraint counts as not settled between nodes
@@ -72,7 +72,7 @@ def exchange(
     sizes: list[int] = []
 
     def excess(t: np.ndarray) -> np.ndarray:
-        sample = Sample(states(spec, c, T, t), lambda z: dyn.torque(z[0], z[1], z[2]))
+        sample = Sample(states(spec, c, T, t), lambda z: dyn.torque(z[0], z[1], z[2]), lambda: jerks(spec, c, T, t))
         rows = [term.excess(sample, T, variables[k]) for k, term in parts]
         sizes[:] = [len(r) for r in rows]
         return np.concatenate(rows)

@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from pipeline.problem.spec import ProgramSpec
-from pipeline.ritz.expansion import FAMILIES
+from pipeline.ritz.expansion import family_of
 from pipeline.solvers import sumt
 from pipeline.solvers.driver import solve
 from pipeline.solvers.result import ProgramResult
@@ -71,7 +71,7 @@ def find_local_minima(
     rng = np.random.default_rng(seed)
     # with automatic terms the random starts have the first count of the sequence (the solve
     # carries them on to the counts it tries)
-    m = FAMILIES[spec.terms].first_terms if spec.auto_terms else spec.n_terms
+    m = family_of(spec.terms, spec.base).first_terms if spec.auto_terms else spec.n_terms
     n = spec.boundary.n
     start_spec = replace(spec, n_terms=m) if spec.auto_terms else spec
     # random weights of a size that moves each joint by up to ~0.3 rad (or 0.3 m) per term

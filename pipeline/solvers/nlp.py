@@ -187,8 +187,36 @@ class MotionNLP:
             tau=tau,
             J=self._J(c, basis, D) if order >= 1 else None,
             G=lambda: self._G(c, basis),
+            jerk=lambda: self._jerk(c, basis),
         )
         return motion, D, basis
+
+    def _jerk(self, c: np.ndarray, basis) -> tuple[np.ndarray, np.ndarray]:
+        """The jerks at the nodes ``(n, N)`` and their derivative over the core variables
+        ``(n, N, nv)`` (linear in the weights; T enters through the powers of T)."""
+        base, terms = basis
+        n, m, N = self.n_joints, self.m, len(self.s)
+        value = base.jerk + c @ terms.jerk
+        X = np.zeros((n, N, self.nv))
+        for l in range(n):
+            X[l, :, l * m : (l + 1) * m] = terms.jerk.T
+        if self.iT is not None:
+            X[:, :, self.iT] = base.jerk_dT + c @ terms.jerk_dT
+        return value, X
+
+    def _jerk_second(self, c: np.ndarray, basis, mu: np.ndarray) -> np.ndarray:
+        """``sum_lk mu[l,k] d2 jerk[l,k] / dx dx`` over the core variables (only T enters)."""
+        H = np.zeros((self.nv, self.nv))
+        if self.iT is None:
+            return H
+        base, terms = basis
+        m = self.m
+        cross = mu @ terms.jerk_dT.T  # (n, m): d2 jerk / dc_lj dT
+        for l in range(self.n_joints):
+            H[l * m : (l + 1) * m, self.iT] = cross[l]
+            H[self.iT, l * m : (l + 1) * m] = cross[l]
+        H[self.iT, self.iT] = float(np.sum(mu * (base.jerk_d2T + c @ terms.jerk_d2T)))
+        return H
 
     def _tau_hess(self, motion: NodeMotion, D, basis, c, lam: np.ndarray | None, mu_z: np.ndarray | None) -> np.ndarray:
         """``sum_ik lam_ik d2 tau_ik / dx dx + sum mu_z . d2 Z / dx dx`` over the core variables."""
@@ -240,6 +268,8 @@ class MotionNLP:
                         lam = cv.lam if lam is None else lam + cv.lam
                     if cv.mu_z is not None:
                         mu_z = cv.mu_z if mu_z is None else mu_z + cv.mu_z
+                    if cv.mu_jerk is not None:
+                        H[: self.nv, : self.nv] += self._jerk_second(c, basis, cv.mu_jerk)
                 if lam is not None or mu_z is not None:
                     H[: self.nv, : self.nv] += self._tau_hess(motion, D, basis, c, lam, mu_z)
                 return H

@@ -10,7 +10,7 @@ import numpy as np
 
 from pipeline.problem import objectives
 from pipeline.problem.program import objective_of
-from pipeline.problem.spec import ProgramSpec, states
+from pipeline.problem.spec import ProgramSpec, jerks, states
 from pipeline.problem.terms import epigraph
 from pipeline.ritz.rules import auto_nodes
 from pipeline.status import SolveStatus
@@ -56,6 +56,10 @@ class ProgramResult:
 
     def accelerations(self, t: np.ndarray | float) -> np.ndarray:
         return self.states(t)[2]
+
+    def jerks(self, t: np.ndarray | float) -> np.ndarray:
+        """Joint jerks (rad/s^3; m/s^3 for slides) at times ``t``: ``(n, N)``."""
+        return jerks(self.spec, self.weights, self.T, np.atleast_1d(np.asarray(t, dtype=float)))
 
     def torques(self, t: np.ndarray | float) -> np.ndarray:
         """Joint torques (N m; N for slides) at times ``t``: ``(n, N)``."""

@@ -56,27 +56,38 @@ def simulate_experiment(
     kp: float | Sequence[float] | None = None,
     kd: float | Sequence[float] | None = None,
     integrator: str | None = None,
+    time_limit: float | None = None,
+    progress: Callable[[str], None] | None = None,
 ) -> SimulationResult:
     """Replay ``motion`` (a solved program, or any motion with ``T`` and ``states``) on the
     experiment's arm. The analytic torque recorded is ``exp.dynamics`` unless it is
-    ``mj_inverse`` itself (then the replay records ``mj_inverse``)."""
+    ``mj_inverse`` itself (then the replay records ``mj_inverse``). ``dt``, ``kp``, ``kd`` and
+    ``integrator`` default to the task's ``[simulation]`` ones, then to the choice from the model
+    (:func:`pipeline.sim.stepping.choose_integrator`); ``time_limit`` (s) to the task's, then
+    to :data:`pipeline.sim.stepping.DEFAULT_TIME_LIMIT`; ``progress`` gets the progress lines of
+    a long replay."""
     from pipeline.model.dynamics import MujocoDynamics
-    from pipeline.sim import simulate
+    from pipeline.sim import simulate, stepping
 
     def plan(t: np.ndarray) -> np.ndarray:
         return motion.states(np.atleast_1d(t))
 
+    settings = exp.task.simulation
     analytic = None if isinstance(exp.dynamics, MujocoDynamics) else exp.dynamics
+    if time_limit is None:
+        time_limit = settings.time_limit if settings.time_limit is not None else stepping.DEFAULT_TIME_LIMIT
     return simulate.simulate(
         exp.robot,
         plan,
         float(motion.T),
         controller,
-        dt,
-        simulate.DEFAULT_KP if kp is None else kp,
-        simulate.DEFAULT_KD if kd is None else kd,
+        dt if dt is not None else settings.dt,
+        kp if kp is not None else (settings.kp or simulate.DEFAULT_KP),
+        kd if kd is not None else (settings.kd or simulate.DEFAULT_KD),
         analytic,
-        integrator or simulate.DEFAULT_INTEGRATOR,
+        integrator or settings.integrator,
+        time_limit,
+        progress,
     )
 
 

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.errors import InputError
+from pipeline.model.actuation import require_drivable
 from pipeline.model.dynamics import Dynamics, make_dynamics
 from pipeline.model.robot import Robot, load_robot, state_scale, with_end_effector
 from pipeline.problem.actuators import drives, reflected_armature
@@ -51,17 +52,25 @@ def boundary_si(task: Task, robot: Robot) -> Boundary:
             f"{task.model.name} in model order: {list(robot.joint_names)}"
         )
     k = state_scale(robot)
+    zeros = (0.0,) * n
     return Boundary(
         q0=np.array(task.q0) * k,
         qT=np.array(task.qT) * k,
         qd0=np.array(task.qd0) * k,
         qdT=np.array(task.qdT) * k,
+        qdd0=np.array(task.qdd0 or zeros) * k,
+        qddT=np.array(task.qddT or zeros) * k,
     )
 
 
 def task_limits(task: Task, robot: Robot) -> Limits:
-    """The model's limits with the task's ``[limits]`` overrides, in SI units."""
+    """The model's limits, then a MoveIt ``joint_limits.yaml`` the task names (``[limits] file``),
+    then the task's own ``[limits]`` entries, each overriding the one before; SI units."""
     limits = model_limits(robot)
+    if task.limits_file is not None:
+        from pipeline.tasks import limits_file
+
+        limits = apply_overrides(limits, limits_file.read(task.limits_file, robot), source=limits_file.SOURCE)
     overrides: dict[str, dict[str, tuple[float, float]]] = {}
     for kind, rows in task.limits.items():
         for joint, (lo, hi) in rows.items():
@@ -93,6 +102,7 @@ def program_spec(task: Task, boundary: Boundary, limits: Limits | None = None) -
         romberg_rtol=p.romberg_rtol,
         peak_nodes=p.peak_nodes,
         hessian=p.hessian,
+        terms_seconds=p.terms_seconds,
         bounds=limits.bounds() if limits is not None else None,
     )
 
@@ -125,6 +135,7 @@ def prepare(task: Task | str | Path, robot: Robot | None = None) -> Experiment:
         task = load_task(task)
     if robot is None or robot.path.resolve() != task.model.resolve():
         robot = _robot(task)
+    require_drivable(robot)  # a plan nothing can drive is no plan: refused before any work
     boundary = boundary_si(task, robot)
     drive = drives(robot, task.actuators, f"{task.path}: ")
     given = [j for j, row in task.actuators.items() if "rotor_inertia" in row]

@@ -51,6 +51,20 @@ def _reject_constant(value: str) -> float:
     raise ValueError(f"{value} is not a JSON number")
 
 
+class _DuplicateKeyError(ValueError):
+    pass
+
+
+def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    """A JSON object whose keys are unique: a key given twice (which value would count?) is refused."""
+    out: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in out:
+            raise _DuplicateKeyError(f"key {quote(key)} appears more than once in one object")
+        out[key] = value
+    return out
+
+
 def _read(path: Path) -> dict[str, Any]:
     if not path.exists():
         raise InputError(f"{path}: result file does not exist")
@@ -66,7 +80,7 @@ def _read(path: Path) -> dict[str, Any]:
     except OSError as exc:
         raise InputError(f"{path}: cannot be read: {exc.strerror or exc}") from None
     try:
-        saved = json.loads(text, parse_constant=_reject_constant)
+        saved = json.loads(text, parse_constant=_reject_constant, object_pairs_hook=_unique_keys)
     except RecursionError:
         raise InputError(f"{path}: nested too deeply to be a result of `solve --json`") from None
     except ValueError as exc:
@@ -148,6 +162,13 @@ def saved_program(saved: SavedResult, exp: Experiment) -> ProgramResult:
 
     from pipeline.solvers.result import ProgramResult
 
+    for key, label in (("base", "base"), ("terms", "term family")):
+        task_value = getattr(exp.spec, key)
+        if getattr(saved, key) != task_value:
+            raise InputError(
+                f"{saved.path}: {key}: {quote(getattr(saved, key))}, but the task {exp.task.path} has {label} "
+                f"{quote(task_value)}: the same weights under another {label} are another motion"
+            )
     spec = replace(
         exp.spec, terms=saved.terms, base=saved.base, n_terms=saved.weights.shape[1], T=saved.T, free_T=False
     )

@@ -110,13 +110,9 @@ def test_energy_matches_mujoco_and_balances_power(tree):
         assert float(rate(q[:, k], qd[:, k], qdd[:, k])) == pytest.approx(power, abs=1e-8)
 
 
-def test_friction_loss_is_refused_and_ranges_and_contacts_are_not(tmp_path: Path):
+def test_joint_ranges_and_contacts_leave_the_dynamics_as_they_are(tmp_path: Path):
     xml = (MODELS / "arm2r.xml").read_text()
     path = tmp_path / "arm.xml"
-    path.write_text(xml.replace('frictionloss="0"', 'frictionloss="0.1"'))
-    with pytest.raises(InputError, match=r"friction loss \(dry friction\) at joint 'joint1'") as exc:
-        arm_functions(load_robot(path))
-    assert "\n" not in str(exc.value)
     # a joint range is a limit, not a force: the dynamics are the arm's own
     path.write_text(xml.replace('<joint name="joint1"/>', '<joint name="joint1" range="-90 90"/>'))
     ranged = load_robot(path)

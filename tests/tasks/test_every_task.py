@@ -31,7 +31,10 @@ MODEL_FILES = sorted(p for p in [*MODELS.glob("*.xml"), *DATA.glob("*.xml")] if 
 # Stated bounds of a replay at the default step h: the feedforward torques are the task's dynamics
 # of the plan, so they equal MuJoCo's to round-off relative to the torques' size; computed-torque
 # tracking errs by what holding the torque over a step leaves, about (h/2) max|jerk| / Kp
-# (measured: 0.2 to 1.5 times that on every task), so it stays within twice that
+# (measured: 0.2 to 1.5 times that on every task), so it stays within twice that; on a model with
+# dry friction the controller's smooth Coulomb torque differs from MuJoCo's friction loss (by up to
+# 2 f_c near rest, see pipeline.sim.judging), which a PD loop leaves as an error of at most
+# |M^-1| |torque difference| / Kp (measured on the FR3: 3.7e-4 rad against 6.6e-3)
 FEEDFORWARD_RTOL = 1e-6
 TRACKING_FACTOR = 2.0
 DYNAMICS_RTOL = 1e-9  # compiled RNEA against mj_inverse on random states, relative to the largest torque
@@ -87,7 +90,26 @@ def test_a_task_tracks_within_the_stated_bound(path):
     t = np.linspace(0.0, r.T, 20001)
     jerk = np.max(np.abs(np.diff(r.accelerations(t), axis=1) / np.diff(t)))
     bound = TRACKING_FACTOR * (ct.dt / 2.0) * jerk / DEFAULT_KP + 1e-9
+    if ct.friction is not None:
+        difference = np.linalg.norm(ct.friction.max_difference)
+        bound += _largest_inverse_inertia(_exp.robot, ct.q_plan) * difference / DEFAULT_KP
     assert np.max(ct.max_tracking_error) <= bound, f"{path.name}: {np.max(ct.max_tracking_error):.3g} > {bound:.3g}"
+
+
+def _largest_inverse_inertia(robot, q_plan: np.ndarray) -> float:
+    """The largest eigenvalue of ``M(q)^-1`` over every 50th planned configuration."""
+    import mujoco
+
+    m = robot.model
+    d = mujoco.MjData(m)
+    M = np.zeros((m.nv, m.nv))
+    worst = 0.0
+    for q in q_plan.T[::50]:
+        d.qpos[:] = q
+        mujoco.mj_fwdPosition(m, d)
+        mujoco.mj_fullM(m, d, M)
+        worst = max(worst, 1.0 / np.linalg.eigvalsh(M)[0])
+    return worst
 
 
 @pytest.mark.parametrize("path", TASK_FILES, ids=lambda p: p.name)
@@ -115,6 +137,28 @@ def test_a_tasks_logs_write_and_read_back(path, tmp_path):
     rerun = Path(sys.executable).with_name("rerun")
     proc = subprocess.run([str(rerun), "rrd", "verify", str(tmp_path / f"{path.stem}.rrd")], capture_output=True)
     assert proc.returncode == 0, proc.stderr
+
+
+@pytest.mark.parametrize("path", TASK_FILES, ids=lambda p: p.name)
+def test_a_rest_to_rest_export_starts_and_ends_at_rest(path, tmp_path):
+    """Without a thesis base (cubic, half-cosine: their accelerations at the ends are free) a
+    motion from rest to rest starts and ends with zero velocity and zero acceleration, on the
+    exported file itself (what a controller reads)."""
+    import csv
+
+    from pipeline.io.export import export_program
+
+    exp, r = _solved(path)
+    b = exp.spec.boundary
+    if exp.spec.base != "quintic" or np.any(b.qd0) or np.any(b.qdT) or b.accelerations_given:
+        pytest.skip(f"base {exp.spec.base}, or not from rest with zero accelerations to rest")
+    out = export_program(r, exp.robot, tmp_path / "motion.csv")
+    with out.open(newline="") as f:
+        rows = list(csv.reader(f))
+    header, first, last = rows[0], np.array(rows[1], dtype=float), np.array(rows[-1], dtype=float)
+    ends = [k for k, name in enumerate(header) if ".velocity" in name or ".acceleration" in name]
+    assert len(ends) == 2 * exp.robot.n
+    assert np.all(first[ends] == 0.0) and np.all(last[ends] == 0.0), (first[ends], last[ends])
 
 
 @pytest.mark.parametrize("path", MODEL_FILES, ids=lambda p: p.name)

@@ -39,6 +39,9 @@ EMPTY = np.zeros(0)
 # A local derivative ``d[a]`` of a term is with respect to channel ``a``; its chain to the NLP's
 # variables goes through ``NodeMotion.X(a)`` (J for the torque, G[d] for the states).
 CHANNELS = ("tau", "q", "qd", "qdd")
+# the jerk (third time derivative), a channel beyond those: no term's kernel reads it, and its
+# curvature (T only enters nonlinearly) is the NLP's, through Curvature.mu_jerk
+JERK = 4
 
 
 @dataclass
@@ -52,6 +55,7 @@ class Curvature:
     H: np.ndarray | None = None
     lam: np.ndarray | None = None
     mu_z: np.ndarray | None = None
+    mu_jerk: np.ndarray | None = None  # (n, N): weights of the jerks' second derivatives
 
 
 CurvatureFn = Callable[[float, np.ndarray], Curvature]  # (sigma, mu of the term's rows) -> Curvature
@@ -74,13 +78,25 @@ class Sample:
     """The continuous motion at some times: ``z`` ``(3, n, N)``, and ``tau`` ``(n, N)`` computed
     when first read (a bound on positions needs no torques)."""
 
-    def __init__(self, z: np.ndarray, torque: Callable[[np.ndarray], np.ndarray]):
+    def __init__(
+        self,
+        z: np.ndarray,
+        torque: Callable[[np.ndarray], np.ndarray],
+        jerk: Callable[[], np.ndarray] | None = None,
+    ):
         self.z = z
         self._torque = torque
+        self._jerk = jerk
 
     @cached_property
     def tau(self) -> np.ndarray:
         return self._torque(self.z)
+
+    @cached_property
+    def jerk(self) -> np.ndarray:
+        """The jerks ``(n, N)`` (a motion sampled without them cannot bound them)."""
+        assert self._jerk is not None, "this sample has no jerks"
+        return self._jerk()
 
 
 @dataclass(frozen=True)
@@ -116,10 +132,12 @@ class NodeMotion:
         tau: np.ndarray,
         J: np.ndarray | None = None,
         G: Callable[[], np.ndarray] | None = None,
+        jerk: Callable[[], tuple[np.ndarray, np.ndarray]] | None = None,
     ):
         self.s, self.w, self.kc, self.T, self.iT, self.nv, self.nx = s, w, kc, T, iT, nv, nx
         self.z, self.tau, self.J = z, tau, J
         self._G = G
+        self._jerk = jerk
 
     @property
     def n(self) -> int:
@@ -134,13 +152,22 @@ class NodeMotion:
         assert self._G is not None, "d z / dx is only built for order >= 1"
         return self._G()
 
+    @cached_property
+    def _jerk_pieces(self) -> tuple[np.ndarray, np.ndarray]:
+        assert self._jerk is not None, "this motion has no jerks"
+        return self._jerk()
+
     def X(self, channel: int) -> np.ndarray:
-        """``d y / dx`` over the core variables of channel ``channel`` (:data:`CHANNELS`):
-        ``(n, N, nv)``."""
+        """``d y / dx`` over the core variables of channel ``channel`` (:data:`CHANNELS`, or
+        :data:`JERK`): ``(n, N, nv)``."""
+        if channel == JERK:
+            return self._jerk_pieces[1]
         return self.J if channel == 0 else self.G[channel - 1]
 
     def channel(self, channel: int) -> np.ndarray:
         """The values of channel ``channel`` at the nodes: ``(n, N)``."""
+        if channel == JERK:
+            return self._jerk_pieces[0]
         return self.tau if channel == 0 else self.z[channel - 1]
 
     def zeros_row(self, rows: int) -> np.ndarray:
@@ -226,6 +253,11 @@ class Term:
     def value(self, states: StatesFn, dyn, T: float, edges: np.ndarray, nodes: int) -> float:
         """Its accurate value on the motion ``states`` over ``[0, T]`` (``edges``: absolute times
         where the motion is not analytic; ``nodes`` Gauss-Legendre nodes per smooth panel)."""
+        return 0.0
+
+    def smoothing_bound(self, T: float) -> float:
+        """An upper bound on what a smoothing of a kink in its value changes on any motion of
+        duration T (0: none): its rule need not be finer than a share of that."""
         return 0.0
 
     def report(self, excess_max: float) -> dict:

@@ -173,6 +173,9 @@ class Integral(Term):
         self.gauss_newton = gauss_newton
         self.kernel = kernel
 
+    def smoothing_bound(self, T: float) -> float:
+        return self.integrand.smoothing_bound(T)
+
     def pointwise(self, z: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """``sum_i phi`` at each sample: ``(N,)``."""
         return np.sum(self.integrand.local(tau, z, 0).phi, axis=0)

@@ -10,6 +10,7 @@ import numpy as np
 
 from pipeline.problem.terms import (
     CHANNELS,
+    JERK,
     CollocationPart,
     CollocationValues,
     Curvature,
@@ -25,14 +26,18 @@ from pipeline.problem.terms import (
 # own check (pipeline.problem.limits.WITHIN_RTOL), so a solve reported within limits also is by it
 BOUND_EXCHANGE_RTOL = 0.5e-4
 # the bounded quantities, in the order of ProgramSpec's Bounds rows, and their channel
-BOUND_KINDS = ("q", "qd", "qdd", "tau")
-KIND_CHANNEL = {"q": 1, "qd": 2, "qdd": 3, "tau": 0}
+BOUND_KINDS = ("q", "qd", "qdd", "tau", "qddd")
+KIND_CHANNEL = {"q": 1, "qd": 2, "qdd": 3, "tau": 0, "qddd": JERK}
 
 
 class JointBounds(Term):
     """``lower_i < y_i(t_k) < upper_i`` for one quantity ``y`` (``kind``: positions, velocities,
-    accelerations or torques) at the constraint nodes, per joint ``upper - y > 0`` then
-    ``y - lower > 0`` where finite; re-checked on the continuous motion (:meth:`excess`)."""
+    accelerations, torques or jerks) at the constraint nodes, per joint ``upper - y > 0`` then
+    ``y - lower > 0`` where finite; re-checked on the continuous motion (:meth:`excess`).
+
+    Jerks have no C kernel (a program that bounds them runs on the NumPy reference engine); in
+    collocation they are the derivative of the acceleration, quadratic on each interval of the
+    Hermite-Simpson mesh, bounded at both ends of every interval, which bounds it everywhere."""
 
     constrained = True
     slowed = True
@@ -44,6 +49,8 @@ class JointBounds(Term):
         self.kind = kind
         self.name = f"bounds {kind}"
         self.channel = KIND_CHANNEL[kind]
+        if self.channel == JERK:
+            self.kernel = None
         self.lower = np.asarray(lower, dtype=float)
         self.upper = np.asarray(upper, dtype=float)
         # (joint, side, value): side +1 an upper bound (value - y > 0), -1 a lower one
@@ -77,6 +84,8 @@ class JointBounds(Term):
                 coef[i, kc] -= side * mu[b * Nc : (b + 1) * Nc]
             if self.channel == 0:
                 return Curvature(lam=coef)
+            if self.channel == JERK:
+                return Curvature(mu_jerk=coef)
             mu_z = np.zeros((3, *coef.shape))
             mu_z[self.channel - 1] = coef
             return Curvature(mu_z=mu_z)
@@ -85,7 +94,7 @@ class JointBounds(Term):
         return part
 
     def excess(self, sample: Sample, T: float, e: np.ndarray) -> np.ndarray:
-        y = sample.tau if self.channel == 0 else sample.z[self.channel - 1]
+        y = sample.tau if self.channel == 0 else sample.jerk if self.channel == JERK else sample.z[self.channel - 1]
         rows = [side * (y[i] - v) / (abs(v) if v != 0 else 1.0) for i, side, v in self.sides]
         return np.array(rows).reshape(len(rows), -1) / BOUND_EXCHANGE_RTOL
 
@@ -97,13 +106,19 @@ class JointBounds(Term):
 
         if self.kind == "q":  # positions are bounded as variables (collocation_values)
             return CollocationPart()
+        if self.kind == "qddd":
+            # A is quadratic on each interval (nodes 2k, 2k+2, midpoint 2k+1): its slope at both ends
+            a0, am, a1, h = col.A[:, 0:-1:2], col.A[:, 1::2], col.A[:, 2::2], 1.0 / ((col.M - 1) // 2)
+            left, right = (4 * am - 3 * a0 - a1) / h, (a0 - 4 * am + 3 * a1) / h
+            return CollocationPart(constraints=(ca.vec(left / col.T**3), ca.vec(right / col.T**3)))
         y = {"qd": col.V / col.T, "qdd": col.A / col.T**2, "tau": col.tau}[self.kind]
         return CollocationPart(constraints=(ca.vec(y),))
 
     def collocation_values(self, n: int, M: int, tau0: np.ndarray) -> CollocationValues:
         if self.kind == "q":
             return CollocationValues(q=(self.lower, self.upper))
-        return CollocationValues(lbg=np.tile(self.lower, M), ubg=np.tile(self.upper, M))
+        rows = M - 1 if self.kind == "qddd" else M  # the jerk: both ends of each of (M - 1) / 2 intervals
+        return CollocationValues(lbg=np.tile(self.lower, rows), ubg=np.tile(self.upper, rows))
 
     def kernel_data(self, n: int) -> np.ndarray:
         return np.concatenate([[BOUND_KINDS.index(self.kind)], self.lower, self.upper])
