@@ -5,6 +5,7 @@ import argparse
 import re
 from dataclasses import replace
 
+import numpy as np
 import pytest
 from conftest import ROOT
 
@@ -48,13 +49,27 @@ def test_the_task_file_example_loads_and_binds_to_its_model(tmp_path):
     model = re.search(r'^model = "([^"]+)"', text, re.M).group(1)
     path = tmp_path / "example.toml"
     path.write_text(text.replace(f'"{model}"', f'"{(ROOT / "tasks" / model).resolve()}"'), encoding="utf-8")
+    # the example names a MoveIt joint_limits.yaml beside it
+    (tmp_path / "joint_limits.yaml").write_text(
+        "joint_limits:\n  joint3:\n    has_velocity_limits: true\n    max_velocity: 2.5\n"
+        "    has_jerk_limits: false\n    max_jerk: 0.0\n  joint2:\n    has_velocity_limits: true\n"
+        "    max_velocity: 9.0\n  gripper_finger:\n    has_velocity_limits: true\n"
+        "    max_velocity: 0.1\n",
+        encoding="utf-8",
+    )
     task = load_task(path)
     assert task.frozen and task.limits and task.actuators and task.end_effector
+    assert task.limits_file == tmp_path / "joint_limits.yaml"
     assert layout_table(path).axes
     # the joints, frozen values, end effector, limits and drives against the model (MuJoCo's
     # dynamics: nothing to compile)
     exp = prepare(replace(task, dynamics="mujoco"))
     assert exp.robot.joint_names == task.joints
+    # the file's joint3 (its placeholder max_jerk ignored), the task's own joint2 over the file's
+    j2, j3 = (exp.robot.joint_names.index(j) for j in ("joint2", "joint3"))
+    assert exp.limits.hi["velocity"][j3] == 2.5 and exp.limits.source["velocity"][j3] == "joint_limits.yaml"
+    assert exp.limits.hi["velocity"][j2] == pytest.approx(np.pi / 2) and exp.limits.source["velocity"][j2] == "task"
+    assert not exp.limits.limited("jerk")[j3]
     assert exp.robot.end_effector.name == task.end_effector
 
 

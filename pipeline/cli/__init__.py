@@ -32,7 +32,7 @@ if TYPE_CHECKING:
 
 COMMAND_GROUP = "pipeline.commands"
 # the library's commands (modules of this package), in the order `pipeline --help` lists them
-BUILTIN = ("solve", "simulate", "standard", "collocate", "export", "bench", "layout")
+BUILTIN = ("solve", "simulate", "standard", "collocate", "export", "retime", "bench", "layout")
 
 
 def command_entry_points() -> dict[str, EntryPoint]:
@@ -186,7 +186,8 @@ def _main(argv: Sequence[str] | None) -> int:
         signal.signal(signal.SIGTERM, _terminate)
         signal.signal(signal.SIGINT, signal.default_int_handler)
         args = build_parser().parse_args(argv)
-        return args.func(args)
+        with common.compile_notices():  # a library's first compile says so (pipeline.util.native)
+            return args.func(args)
     except InputError as exc:
         print(f"error: {one_line(exc)}", file=sys.stderr)
         return common.EXIT_INPUT

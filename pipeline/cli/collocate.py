@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -43,6 +44,7 @@ def run(args: argparse.Namespace) -> int:
     if args.nodes_col < 2:
         raise InputError(f"--mesh: must be >= 2, got {args.nodes_col}")
     exp = common.experiment(args)
+    common.warn_unlimited(exp)
     start = _start(args.start, exp) if args.start else None
     if args.refine:
         nodes = tuple(sorted({args.nodes_col, *refinement.REFINE_NODES}))
@@ -51,6 +53,7 @@ def run(args: argparse.Namespace) -> int:
         result = results[list(conv.nodes).index(args.nodes_col)]
     else:
         result, conv = collocation.collocate(exp.spec, exp.robot, args.nodes_col, initial=start), None
+        results = [result]
     from pipeline.problem.limits import usage_of_samples
 
     order = np.argsort(np.concatenate([result.t, result.t_mid]))
@@ -64,13 +67,14 @@ def run(args: argparse.Namespace) -> int:
             (result.tau, result.tau_mid),
         )
     ]
-    use = usage_of_samples(exp.limits, *points)
+    use = usage_of_samples(exp.limits, *points, jerk=_jerks(result) if np.any(exp.limits.limited("jerk")) else None)
     out = {
         "task": exp.task.name,
         "joints": list(exp.robot.joint_names),
         "start": str(args.start) if args.start else "base motion",
         **result.to_dict(),
         "limits": {"enforced": exp.spec.bounds is not None, "checked_at": "collocation points", **use.to_dict()},
+        **({"unlimited": list(common.unlimited_joints(exp))} if exp.spec.objective == "time" else {}),
     }
     if conv is not None:
         out["mesh_refinement"] = conv.to_dict()
@@ -94,8 +98,51 @@ def run(args: argparse.Namespace) -> int:
             print(
                 f"converged   {conv.converged} (observed order {conv.observed_order}, extrapolated {conv.extrapolated})"
             )
-    ok = result.converged and (conv is None or conv.converged)
-    return common.EXIT_OK if ok else common.EXIT_NOT_CONVERGED
+    failure = _failure(result, results, conv)
+    if failure is None:
+        return common.EXIT_OK
+    print(f"error: {failure}", file=sys.stderr)
+    return common.EXIT_NOT_CONVERGED
+
+
+def _jerks(result) -> np.ndarray:
+    """The jerks of a collocation motion at its points in time order (nodes, midpoints): the
+    acceleration is quadratic on each interval, so its slope is exact at the midpoint and, at a
+    node, the larger of the two intervals' end slopes."""
+    a0, am, a1 = result.qdd[:, :-1], result.qdd_mid, result.qdd[:, 1:]
+    h = np.diff(result.t)
+    left, right, mid = (4 * am - 3 * a0 - a1) / h, (a0 - 4 * am + 3 * a1) / h, (a1 - a0) / h
+    at_node = np.zeros_like(result.qdd)
+    at_node[:, :-1], at_node[:, -1] = left, right[:, -1]
+    inner = np.abs(right[:, :-1]) > np.abs(left[:, 1:])
+    at_node[:, 1:-1] = np.where(inner, right[:, :-1], left[:, 1:])
+    out = np.empty((result.qdd.shape[0], 2 * result.qdd.shape[1] - 1))
+    out[:, 0::2], out[:, 1::2] = at_node, mid
+    return out
+
+
+def _failure(result, results, conv) -> str | None:
+    """Why the command exits 1, in one line (None: it does not): the mesh asked for did not
+    converge, another mesh of the refinement did not, or the refinement did not settle."""
+    from pipeline.solvers.refinement import CONVERGENCE_RTOL
+
+    def ipopt(r) -> str:
+        return f"{r.status.value} (IPOPT: {r.ipopt_status}) after {r.iterations} iterations"
+
+    if not result.converged:
+        return f"the collocation on {result.nodes} mesh points did not converge: {ipopt(result)}"
+    if conv is None or conv.converged:
+        return None
+    failed = [r for r in results if not r.converged]
+    if failed:
+        return "the mesh refinement did not settle: " + "; ".join(
+            f"the collocation on {r.nodes} mesh points did not converge: {ipopt(r)}" for r in failed
+        )
+    coarse, fine = conv.nodes[-2:]
+    return (
+        f"the mesh refinement did not settle: the relative change of the value between the two finest meshes "
+        f"(N = {coarse} and {fine}) is {conv.relative_change:.3g}, above the tolerance {CONVERGENCE_RTOL:g}"
+    )
 
 
 START_SAMPLES = 401  # samples of the saved motion the collocation start is interpolated from

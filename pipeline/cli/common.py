@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -74,7 +75,17 @@ def add_ritz_flags(p: argparse.ArgumentParser) -> None:
         help="terms added to the base, per joint (0 = base only; auto = doubled until the optimum settles)",
     )
     p.add_argument("--terms", metavar="FAMILY", help=f"term family: {', '.join(FAMILIES)} (described above)")
-    p.add_argument("--base", help="base function: cubic (Eq. 18, default) or half-cosine (appendix)")
+    p.add_argument(
+        "--base",
+        help="base function: quintic (default: positions, velocities, accelerations at both ends), "
+        "cubic (Eq. 18) or half-cosine (appendix)",
+    )
+    p.add_argument(
+        "--terms-seconds",
+        type=finite_float,
+        metavar="S",
+        help="with --n-terms auto: do not start a count predicted to end past this (default 300)",
+    )
     p.add_argument("--quadrature", help="gauss-legendre (default) or romberg (the appendix's)")
     p.add_argument("--nodes", type=int, help="Gauss-Legendre nodes (checked by doubling)")
     p.add_argument(
@@ -99,13 +110,15 @@ def experiment(args: argparse.Namespace):
 
     task = load_task(args.task)
     T_start = getattr(args, "T_start", None)
-    if T_start is not None and not args.free_T:
-        raise InputError("--T-start: needs --free-T")
+    objective = args.objective or task.program.objective
+    if T_start is not None and not (args.free_T or objective == "time" or (task.program.free_T and args.T is None)):
+        raise InputError("--T-start: needs --free-T (or objective time)")
     task = with_overrides(
         task,
         n_terms=getattr(args, "n_terms", None),
         terms=getattr(args, "terms", None),
         base=getattr(args, "base", None),
+        terms_seconds=getattr(args, "terms_seconds", None),
         objective=args.objective,
         dynamics=args.dynamics,
         quadrature=getattr(args, "quadrature", None),
@@ -114,7 +127,9 @@ def experiment(args: argparse.Namespace):
         free_T=True if args.free_T else (False if args.T is not None else None),
         T_starts=T_start,
     )
-    return prepare(task)
+    exp = prepare(task)
+    name_kernels(exp)
+    return exp
 
 
 def fmt_row(values: Sequence[float], fmt: str = "{:11.5f}") -> str:
@@ -150,6 +165,8 @@ def check_out_dir(flag: str, value: str | None) -> Path | None:
     writable. Raises InputError (exit 2) naming the flag and the problem."""
     if value is None:
         return None
+    if value == "":  # Path("") is the current folder: files would land there without a word
+        raise InputError(f"{flag}: an empty path; give a folder")
     path = Path(value)
     probe = path
     while not probe.exists():
@@ -165,6 +182,126 @@ def check_out_dir(flag: str, value: str | None) -> Path | None:
     return path
 
 
+def check_out_file(flag: str, value: str | None) -> Path | None:
+    """``--out FILE``, checked before any computation: a regular file or none yet (a symbolic
+    link is followed: its target is what gets replaced), never a device node, FIFO, socket or
+    folder, in a folder that exists or can be created and is writable. Raises InputError (exit
+    2) naming the flag and the problem."""
+    from pipeline.util.files import OutputError, output_target
+
+    if value is None:
+        return None
+    if value == "":
+        raise InputError(f"{flag}: an empty path; give a file name")
+    path = Path(value)
+    if path.is_dir():
+        raise InputError(f"{flag}: {path} is a folder; give a file name")
+    try:
+        target = output_target(path)
+    except OutputError as exc:
+        raise InputError(f"{flag}: {exc}") from None
+    check_out_dir(flag, str(target.parent))
+    return path
+
+
 def say(message: str) -> None:
     """One line of progress on stderr."""
     print(message, file=sys.stderr, flush=True)
+
+
+def unlimited_joints(exp) -> tuple[str, ...]:
+    """The joints a least time leaves without a velocity or acceleration limit (see
+    :func:`pipeline.problem.limits.kinematically_unlimited`); () for other objectives."""
+    from pipeline.problem.limits import kinematically_unlimited
+
+    return kinematically_unlimited(exp.limits) if exp.spec.objective == "time" else ()
+
+
+def warn_unlimited(exp) -> None:
+    """One warning line before a least time whose joints have no velocity or acceleration limit."""
+    joints = unlimited_joints(exp)
+    if joints:
+        say(
+            f"warning: least time: {', '.join(joints)} {'has' if len(joints) == 1 else 'have'} no velocity or "
+            "acceleration limit: a speed bounded by torque alone (add [limits] velocity / acceleration, "
+            "or [limits] file = a MoveIt joint_limits.yaml)"
+        )
+
+
+# -- why a command exits non-zero: one `error:` line ----------------------------------------------
+
+_STATUS_WHY = {  # what each status says about where a Ritz solve stopped
+    "max_iterations": "an iteration limit ended it",
+    "line_search_stalled": "no step lowered the merit function",
+    "round_off": "no step lowered the merit function, with the Newton decrement at round-off",
+    "quadrature_not_settled": "doubling the quadrature rule still changes the value",
+    "exchange_not_settled": "the constraint exchange still finds limits exceeded between nodes",
+    "not_finite": "a value or derivative was NaN or infinite",
+    "infeasible": "no motion of the program within the limits was found",
+    "diverged": "the iterates ran away",
+    "terms_not_settled": "the automatic terms stopped before the optimum settled to the accuracy asked",
+}
+
+
+def not_converged(result) -> str:
+    """Where a Ritz solve (a :class:`~pipeline.solvers.result.ProgramResult`) that did not
+    converge stopped, in one line (for ``error:``): its status, the SUMT stages and Newton
+    iterations, the term count, T, and the solver's message."""
+    s, status = result.spec, result.status.value
+    terms = f"{s.n_terms} {s.terms} term(s) per joint"
+    history = result.extra.get("terms_history")
+    if result.extra.get("auto_terms") and history:
+        terms += f" (automatic; tried {', '.join(str(h['n_terms']) for h in history)})"
+    why = _STATUS_WHY.get(status, status)
+    says = f"; the solver says: {result.message}" if result.message else ""
+    return (
+        f"the solve did not converge: {status} ({why}) after {result.outer_iterations} SUMT stage(s) and "
+        f"{result.iterations} Newton iterations, with {terms}, T = {result.T:.6g} s{says}"
+    )
+
+
+# -- the first compile of a library: one line before it starts -----------------------------------
+
+# the kernels' library name (CompiledDynamics.key) -> the model file it was made from, so that the
+# line names the model, not a hash
+_KERNEL_MODELS: dict[str, str] = {}
+
+
+def name_kernels(exp) -> None:
+    """Remember which model the compiled kernels of ``exp``'s dynamics (if any) belong to."""
+    key = getattr(exp.dynamics, "key", None)
+    if key is not None:
+        _KERNEL_MODELS[key] = exp.task.model.name
+
+
+def _compile_line(record) -> None:
+    """One of pipeline.util.native's first-compile notices (a logging record) as a line on stderr."""
+    notice = getattr(record, "compile_notice", None)
+    if notice is None:
+        say(record.getMessage())
+        return
+    model = _KERNEL_MODELS.get(notice.library)
+    say(notice.line(f"the dynamics kernels of {model}" if model else None))
+
+
+@contextlib.contextmanager
+def compile_notices() -> Iterator[None]:
+    """While a command runs: a library's first compile (seconds to a minute, silent otherwise)
+    says what it builds, where it keeps it and about how long it takes. Only the command line
+    shows them: the library logs them at INFO to ``pipeline.util.native``, which nothing shows
+    by default."""
+    import logging  # here: `pipeline --version` imports this module, and logging takes milliseconds
+
+    log = logging.getLogger("pipeline.util.native")
+    handler, before = logging.Handler(logging.INFO), (log.level, log.propagate)
+    handler.emit = _compile_line  # type: ignore[method-assign]
+    log.addHandler(handler)
+    # its own line only: not again through a root handler that an imported package configured
+    log.setLevel(logging.INFO)
+    log.propagate = False
+    try:
+        yield
+    finally:
+        log.removeHandler(handler)
+        log.setLevel(before[0])  # setLevel, not .level: it clears the loggers' cached levels
+        log.propagate = before[1]

@@ -22,9 +22,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def weight_unit(family: str, m: int) -> str:
+def weight_unit(family: str, m: int, base: str) -> str:
     """The unit of a family's weights: its terms are ``T**power(j)`` times a shape, so rad/s^power."""
-    powers = {FAMILIES[family].power(j) for j in range(1, m + 1)}
+    from pipeline.ritz.expansion import family_of
+
+    powers = {family_of(family, base).power(j) for j in range(1, m + 1)}
     if powers == {0}:
         return "rad"
     if len(powers) == 1:
@@ -32,11 +34,11 @@ def weight_unit(family: str, m: int) -> str:
     return f"rad/s^{min(powers)} ... rad/s^{max(powers)}, one power per term"
 
 
-def limits_record(exp, states, T: float) -> tuple[dict, str]:
+def limits_record(exp, states, T: float, jerks=None) -> tuple[dict, str]:
     """The motion's use of every limit (JSON) and the text line that says which binds."""
     from pipeline.problem.limits import usage
 
-    u = usage(exp.limits, states, exp.dynamics, T)
+    u = usage(exp.limits, states, exp.dynamics, T, jerks=jerks)
     return {"enforced": exp.spec.bounds is not None, **u.to_dict()}, u.describe()
 
 
@@ -44,7 +46,7 @@ def result_record(exp, result) -> dict:
     """What ``solve --json`` prints about a result (and ``simulate --result`` reads back)."""
     from pipeline.tasks.results import model_digest
 
-    limits, _ = limits_record(exp, result.states, result.T)
+    limits, _ = limits_record(exp, result.states, result.T, getattr(result, "jerks", None))
     return {
         "task": exp.task.name,
         "model": str(exp.task.model),
@@ -56,6 +58,7 @@ def result_record(exp, result) -> dict:
         "end_effector": exp.robot.end_effector.describe() if exp.robot.end_effector else None,
         **result.to_dict(),
         "limits": limits,
+        **({"unlimited": list(common.unlimited_joints(exp))} if exp.spec.objective == "time" else {}),
     }
 
 
@@ -68,6 +71,7 @@ def run(args: argparse.Namespace) -> int:
     exp = common.experiment(args)
     if args.multistart and not exp.spec.free_T:
         raise InputError("--multistart: needs --free-T (or free_T = true in the task file)")
+    common.warn_unlimited(exp)
     result, starts = bindings.solve_experiment(exp, args.multistart, log=common.say)
     minima = starts if args.multistart else []
     if args.multistart:
@@ -109,7 +113,7 @@ def run(args: argparse.Namespace) -> int:
         ]
     if args.json:
         common.print_json(out)
-        return common.EXIT_OK if result.converged else common.EXIT_NOT_CONVERGED
+        return _exit(exp, result)
     s = result.spec
     print(f"task      {exp.task.name}  ({exp.task.path})")
     backend = getattr(exp.dynamics, "backend", "python")
@@ -142,7 +146,7 @@ def run(args: argparse.Namespace) -> int:
         + (f" ({result.message})" if result.message else "")
     )
     if s.n_terms:
-        print(f"weights   ({weight_unit(s.terms, s.n_terms)}; m for rad on slide joints), one row per joint")
+        print(f"weights   ({weight_unit(s.terms, s.n_terms, s.base)}; m for rad on slide joints), one row per joint")
         for name, row in zip(exp.robot.joint_names, result.weights, strict=True):
             print(f"  {name:>10} {common.fmt_row(row)}")
     peaks = ", ".join(f"{n} {v:.3f}" for n, v in zip(exp.robot.joint_names, result.peak_torque, strict=True))
@@ -151,9 +155,16 @@ def run(args: argparse.Namespace) -> int:
         print(f"note      {note}")
     limits_line = limits_record(exp, result.states, result.T)[1]
     print(f"limits    {limits_line}" + ("" if exp.spec.bounds else " (not imposed)"))
+    return _exit(exp, result, limits_line)
+
+
+def _exit(exp, result, limits_line: str | None = None) -> int:
+    """The exit status of a solve, after the one ``error:`` line that says why it is not 0."""
+    if result.converged:
+        return common.EXIT_OK
     if result.status.value == "infeasible":
-        # the one line that says why: no motion of this program keeps within the limits (phase 1's
-        # least violation may be the traveling time's own range, which the limits' line cannot say)
+        # no motion of this program keeps within the limits (phase 1's least violation may be the
+        # traveling time's own range, which the limits' line cannot say)
         s = result.spec
         past_T = s.free_T and not s.T_allowed(result.T)
         where = f"T = {result.T:.4g} s" + (
@@ -161,8 +172,10 @@ def run(args: argparse.Namespace) -> int:
             if past_T
             else ""
         )
-        print(
-            f"error: no motion of this program keeps within the limits at {where}; the best found: {limits_line}",
-            file=sys.stderr,
-        )
-    return common.EXIT_OK if result.converged else common.EXIT_NOT_CONVERGED
+        if limits_line is None:
+            limits_line = limits_record(exp, result.states, result.T)[1]
+        line = f"no motion of this program keeps within the limits at {where}; the best found: {limits_line}"
+    else:
+        line = common.not_converged(result)
+    print(f"error: {line}", file=sys.stderr)
+    return common.EXIT_NOT_CONVERGED

@@ -61,9 +61,13 @@ def run(args: argparse.Namespace) -> int:
     task = load_task(args.task)
     if args.dynamics:
         task = with_overrides(task, dynamics=args.dynamics)
-    if args.T is not None and not args.T > 0:
-        raise InputError(f"--T: must be a positive number, got {args.T}")
+    from pipeline.tasks.schema import T_FLOOR
+
+    if args.T is not None and not args.T >= T_FLOOR:
+        raise InputError(f"--T: at least {T_FLOOR:g} s, got {args.T}")
     for T in args.sweep or ():
+        if not T >= T_FLOOR:
+            raise InputError(f"--sweep: every traveling time must be at least {T_FLOOR:g} s, got {T}")
         if not T > 0:
             raise InputError(f"--sweep: every traveling time must be > 0, got {T}")
     exp = prepare(task)

@@ -43,9 +43,11 @@ def _finish(fig: plt.Figure, ax: plt.Axes, path: str | Path, title: str, xlabel:
 
 def _save(fig: plt.Figure, path: str | Path) -> Path:
     path = Path(path)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=DPI, bbox_inches="tight")
-    plt.close(fig)
+    try:
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, format="png", dpi=DPI, bbox_inches="tight")
+    finally:  # a refused path (a device, a full disk) still frees the figure
+        plt.close(fig)
     return path
 
 

@@ -4,14 +4,15 @@ folder. The command line, the report and the layout study all write through :fun
 new format is one :class:`Writer` here; exports of one motion sampled at a controller's rate
 (csv, npz, json, ROS JointTrajectory) are :mod:`pipeline.io.export`'s ``FORMATS``.
 
-:func:`write` is all or nothing: when one writer fails (a full disk, a refused path), the files
-the call already wrote are removed before the error goes on, so a refused command leaves
-nothing half done behind.
+:func:`write` is all or nothing: every file is renamed into place only when all writers have
+finished; when one fails (a full disk, a refused path), none is, so a refused command leaves
+nothing half done behind and an earlier run's files as they were.
 """
 
 from __future__ import annotations
 
 import contextlib
+import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -111,20 +112,27 @@ def write(
     kinds: Sequence[str] = EVERYTHING,
 ) -> list[Path]:
     """One experiment's files in ``out_dir`` by the writers ``kinds`` (:data:`WRITERS`), the paths
-    written. All or nothing: if a writer fails, the files this call wrote are removed first."""
+    written. All or nothing (:func:`pipeline.util.files.all_or_nothing`): every file is renamed
+    into place only once every writer has finished; if one fails (a full disk, a refused path),
+    none is, and the files of an earlier run at these paths are left as they were."""
     unknown = [k for k in kinds if k not in WRITERS]
     if unknown:
         raise ValueError(f"unknown writer {', '.join(unknown)}: expected one of {', '.join(WRITERS)}")
     out_dir = Path(out_dir)
     written: list[Path] = []
-    try:
-        for kind in kinds:
-            written.extend(WRITERS[kind].write(out_dir, stem, robot, trajectories, metadata))
-    except BaseException:
-        for p in written:
-            with contextlib.suppress(fileio.OutputError):  # the first failure is the one to report
-                fileio.remove(p)
-        raise
+    with fileio.all_or_nothing() as stage:
+        try:
+            for kind in kinds:
+                written.extend(WRITERS[kind].write(out_dir, stem, robot, trajectories, metadata))
+        except BaseException:
+            # a registered writer that wrote its file itself, not through atomic_path: removed as
+            # before (a staged path is not in place yet, and may be an earlier run's file)
+            staged = stage.targets
+            for p in written:
+                if Path(os.path.realpath(p)) not in staged:
+                    with contextlib.suppress(fileio.OutputError):  # the first failure is the one to report
+                        fileio.remove(p)
+            raise
     return written
 
 

@@ -23,7 +23,7 @@ from pipeline.layout.study import COLUMNS
 from pipeline.problem.limits import KINDS
 from pipeline.problem.objectives import OBJECTIVES
 from pipeline.ritz.expansion import Boundary
-from pipeline.util.files import write_json
+from pipeline.util.files import all_or_nothing, write_json
 
 TABLE_FILE = "layout.parquet"
 SUMMARY_FILE = "summary.json"
@@ -151,7 +151,14 @@ def motion_of(bound: Bound, row: dict[str, Any], name: str):
 
 
 def write_outputs(run: StudyRun, out_dir: str | Path) -> tuple[dict[str, Any], list[Path]]:
-    """Write the finished study's files into ``out_dir``: (summary, paths written)."""
+    """Write the finished study's files into ``out_dir``: (summary, paths written). All or
+    nothing (:func:`pipeline.util.files.all_or_nothing`): a refused file (a full disk) leaves
+    none of them in place, and an earlier run's as they were; the chunks stay, for ``--resume``."""
+    with all_or_nothing():
+        return _write_outputs(run, out_dir)
+
+
+def _write_outputs(run: StudyRun, out_dir: str | Path) -> tuple[dict[str, Any], list[Path]]:
     from pipeline.io import outputs
 
     out = Path(out_dir)

@@ -4,14 +4,17 @@ at once, atomically, as its own Parquet file; resume; the assembled table.
 The results folder ``DIR``::
 
     DIR/study.json               what the folder belongs to (task, model, settings: study.identity)
-    DIR/chunks/chunk-NNNNNN.parquet   one per finished chunk, the identity in its metadata
+    DIR/chunks/chunk-NNNNNN.parquet   one per finished chunk, the identity and a checksum in its metadata
     DIR/layout.parquet           every placement, once all chunks are done (pipeline.layout.outputs)
 
 Chunks are written by this process (the Dask client) as their results arrive, so the workers
 need no access to ``DIR``; a run killed at any moment loses at most the chunks in flight (a file
 appears under its final name only when complete). ``resume`` keeps the chunks already written
 for the same identity and computes the others; a folder written for another identity is refused
-in one line, with or without ``resume``. Every chunk's content depends only on the study (its
+in one line, with or without ``resume``. Each chunk carries the SHA-256 of its identity, its
+index and every value it holds (:func:`chunk_checksum`): on resume a chunk that cannot be read
+(flipped bytes), whose values do not match its checksum (altered), or that has none, is computed
+again, with a note naming it and why. Every chunk's content depends only on the study (its
 chain of warm starts is fixed by the grid), so a resumed run gives the same table as an
 uninterrupted one, and a cluster the same as this process.
 """
@@ -19,6 +22,7 @@ uninterrupted one, and a cluster the same as this process.
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import logging
 import math
@@ -34,12 +38,13 @@ from typing import Any
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from pipeline.errors import InputError
+from pipeline.errors import InputError, one_line
 from pipeline.layout.evaluate import Bound, bind, columns, evaluate_chunk
 from pipeline.layout.study import Chunk, Study, differences, identity, identity_key
 from pipeline.util.files import atomic_path, write_json
 
 CHUNK_DIR = "chunks"
+CHECKSUM_KEY = "sha256"  # in a chunk's layout metadata: chunk_checksum of what it holds
 STUDY_FILE = "study.json"
 META_KEY = b"pipeline.layout"  # Parquet schema metadata: the identity (JSON)
 PROGRESS_LINES_EVERY = 10.0  # s: without a terminal, a progress line at most this often (and at 10 % steps)
@@ -66,10 +71,36 @@ def schema(bound: Bound, metadata: dict[str, Any] | None = None) -> pa.Schema:
     return pa.schema(fields, metadata=meta)
 
 
+def _type_name(t: pa.DataType) -> str:
+    """A column type by what it holds: Parquet renames a list's item field ("item" -> "element")."""
+    return f"list<{_type_name(t.value_type)}>" if pa.types.is_list(t) else str(t)
+
+
+def chunk_checksum(ident: dict[str, Any], index: int, table: pa.Table) -> str:
+    """The SHA-256 of a chunk: its study's identity, its index, its columns' names and types,
+    and every value (canonical JSON: floats in their shortest exact form, so the values read
+    back from the Parquet file give the same digest as the ones written)."""
+    body = {
+        "identity": ident,
+        "chunk": index,
+        "schema": [[f.name, _type_name(f.type)] for f in table.schema],
+        "values": table.to_pydict(),
+    }
+    return hashlib.sha256(json.dumps(body, sort_keys=True, allow_nan=True).encode()).hexdigest()
+
+
+def chunk_table(bound: Bound, cols: dict[str, list], meta_base: dict[str, Any], index: int) -> pa.Table:
+    """A finished chunk's table, its identity, index and checksum in its metadata."""
+    table = pa.Table.from_pydict(cols, schema=schema(bound))
+    meta = {**meta_base, "chunk": index, CHECKSUM_KEY: chunk_checksum(meta_base["identity"], index, table)}
+    return table.replace_schema_metadata({META_KEY: json.dumps(meta, sort_keys=True).encode()})
+
+
 def write_parquet(path: Path, table: pa.Table) -> Path:
     """A Parquet file written atomically (never half a file under ``path``)."""
     with atomic_path(path) as tmp:
-        pq.write_table(table, tmp)
+        # each page's CRC too: flipped bytes in the data are found by the reader, before decoding
+        pq.write_table(table, tmp, write_page_checksum=True)
     return path
 
 
@@ -101,12 +132,48 @@ def _refuse_other(out_dir: Path, found: dict[str, Any], ident: dict[str, Any]) -
         )
 
 
+def _read_chunk(path: Path) -> tuple[pa.Table | None, dict[str, Any] | None, str | None]:
+    """A chunk file's table and layout metadata, or why it cannot be read (flipped bytes raise
+    anything from Thrift's OSError to Arrow's errors; none of them is a traceback here)."""
+    try:
+        table = pq.read_table(path, page_checksum_verification=True)
+    except (OSError, ValueError, EOFError, pa.ArrowException) as exc:
+        why = one_line(exc)
+        return None, None, f"it cannot be read ({why if len(why) <= 120 else why[:117] + '...'})"
+    try:
+        meta = json.loads((table.schema.metadata or {})[META_KEY])
+    except (KeyError, ValueError, UnicodeDecodeError):
+        return table, None, "it has no layout metadata"
+    if not isinstance(meta, dict):
+        return table, None, "its layout metadata is not an object"
+    return table, meta, None
+
+
+def _verified(table: pa.Table, meta: dict[str, Any]) -> str | None:
+    """None if a chunk's values match its checksum, else what is wrong."""
+    ident, index, expected = meta.get("identity"), meta.get("chunk"), meta.get(CHECKSUM_KEY)
+    if not isinstance(expected, str):
+        return "it carries no checksum (an older version wrote it)"
+    if not isinstance(ident, dict) or not isinstance(index, int):
+        return "its metadata lacks the identity or the index"
+    if chunk_checksum(ident, index, table.replace_schema_metadata(None)) != expected:
+        return "its values do not match its checksum (altered or damaged)"
+    return None
+
+
 def prepare_folder(
-    out_dir: Path, ident: dict[str, Any], chunk_list: Sequence[Chunk], resume: bool, replace_other: bool = False
-) -> set[int]:
-    """Check ``out_dir`` against the study and record it there; the chunks already done (only
-    with ``resume``; without it every chunk is computed again and overwritten). A folder of
-    another study is refused, or with ``replace_other`` its chunks are removed."""
+    out_dir: Path,
+    ident: dict[str, Any],
+    chunk_list: Sequence[Chunk],
+    resume: bool,
+    replace_other: bool = False,
+    note: Callable[[str], None] | None = None,
+) -> dict[int, pa.Table]:
+    """Check ``out_dir`` against the study and record it there; the chunks already done, read
+    and verified against their checksums (only with ``resume``; without it every chunk is
+    computed again and overwritten). A folder of another study is refused, or with
+    ``replace_other`` its chunks are removed. ``note`` gets one line per chunk that is computed
+    again because it is damaged (cannot be read, altered values, no checksum, misplaced)."""
     study_file = out_dir / STUDY_FILE
     if study_file.exists():
         try:
@@ -117,24 +184,40 @@ def prepare_folder(
             raise InputError(f"--out {out_dir}: {STUDY_FILE} is not a layout study's; use another folder")
         if not replace_other:
             _refuse_other(out_dir, found, ident)
-    done: set[int] = set()
+    done: dict[int, pa.Table] = {}
     sizes = {c.index: c.size for c in chunk_list}
+    places = {chunk_path(out_dir, c.index) for c in chunk_list}
     for path in sorted((out_dir / CHUNK_DIR).glob("chunk-*.parquet")):
-        meta = table_metadata(path)
-        if meta is None:  # not ours, or unreadable: computed again (and overwritten if it is a chunk's name)
+        if not resume:  # only the identity matters: a chunk of another study is refused
+            meta = table_metadata(path)
+            found = meta.get("identity") if isinstance(meta, dict) else None
+            if not isinstance(found, dict):
+                continue  # not ours, or unreadable: computed again (and overwritten if it is a chunk's name)
+            if replace_other and differences(found, ident):
+                path.unlink()
+            else:
+                _refuse_other(out_dir, found, ident)
             continue
-        if replace_other and differences(meta.get("identity", {}), ident):
-            path.unlink()
+        table, meta, why = _read_chunk(path)
+        if why is None:
+            why = _verified(table, meta)
+            if why is None and differences(meta["identity"], ident):  # whole, and another study's
+                if replace_other:
+                    path.unlink()
+                    continue
+                _refuse_other(out_dir, meta["identity"], ident)
+        if why is None:
+            index = meta["chunk"]
+            if index not in sizes or path != chunk_path(out_dir, index):
+                why = f"it holds chunk {index}, which is not this file's place in the grid"
+            elif table.num_rows != sizes[index]:
+                why = f"it holds {table.num_rows} rows, the chunk {sizes[index]}"
+        if why is not None:
+            if note is not None:
+                fate = "computed again" if path in places else "not used (no chunk of this grid has its name)"
+                note(f"layout: {path.name} is {fate}: {why}")
             continue
-        _refuse_other(out_dir, meta.get("identity", {}), ident)
-        index = meta.get("chunk")
-        if resume and index in sizes and path == chunk_path(out_dir, index):
-            try:
-                rows = pq.read_metadata(path).num_rows
-            except (OSError, pa.ArrowException):
-                continue
-            if rows == sizes[index]:
-                done.add(index)
+        done[index] = table.replace_schema_metadata(None)
     for stale in (out_dir / CHUNK_DIR).glob(".chunk-*.part"):  # what a killed run was writing
         stale.unlink(missing_ok=True)
     write_json(study_file, {"identity": ident})
@@ -333,7 +416,13 @@ def run_study(
     meta_base = {"identity": ident, "key": identity_key(ident)}
     chunk_list = study.chunks()
     out = Path(out_dir) if out_dir is not None else None
-    already = prepare_folder(out, ident, chunk_list, resume, replace_other) if out is not None else set()
+    memory: dict[int, pa.Table] = {}  # every chunk's table (without its metadata), resumed or computed
+    if out is not None:
+        # read back, a list column's item is Parquet's "element": cast to the table's own types
+        plain = schema(bound)
+        resumed = prepare_folder(out, ident, chunk_list, resume, replace_other, say)
+        memory.update({index: table.cast(plain) for index, table in resumed.items()})
+    already = set(memory)
     pending = [c for c in chunk_list if c.index not in already]
     if say:
         size = max((c.size for c in chunk_list), default=0)
@@ -342,16 +431,14 @@ def run_study(
             + (f"; {len(already)} chunks done already" if already else "")
             + f"; on {describe_client(client)}"
         )
-    memory: dict[int, pa.Table] = {}
     progress = Progress(study.size, sum(c.size for c in chunk_list if c.index in already), say, bar)
     t0 = time.perf_counter()
 
     def finished(chunk: Chunk, cols: dict[str, list]) -> None:
-        table = pa.Table.from_pydict(cols, schema=schema(bound, {**meta_base, "chunk": chunk.index}))
+        table = chunk_table(bound, cols, meta_base, chunk.index)
         if out is not None:
             write_parquet(chunk_path(out, chunk.index), table)
-        else:
-            memory[chunk.index] = table
+        memory[chunk.index] = table.replace_schema_metadata(None)
         progress.update(chunk.size)
 
     try:
@@ -359,11 +446,10 @@ def run_study(
     finally:
         progress.close()
     seconds = time.perf_counter() - t0
-    if out is not None:
-        parts = [pq.read_table(chunk_path(out, c.index)) for c in chunk_list]
-    else:
-        parts = [memory[c.index] for c in chunk_list]
-    table = pa.concat_tables([p.replace_schema_metadata(None) for p in parts]) if parts else None
+    # the tables in memory: the resumed ones as verified, not read again from a disk that may
+    # have changed them since
+    parts = [memory[c.index] for c in chunk_list]
+    table = pa.concat_tables(parts) if parts else None
     table = table.sort_by("index").replace_schema_metadata({META_KEY: json.dumps(meta_base, sort_keys=True).encode()})
     if table.num_rows != study.size or table.column("index").to_pylist() != list(range(study.size)):
         raise RuntimeError(f"layout: the chunks hold {table.num_rows} rows, the grid {study.size} placements")

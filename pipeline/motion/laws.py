@@ -12,7 +12,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import brentq
 
 from pipeline.errors import InputError
 
@@ -99,6 +98,8 @@ class MotionLaw:
             return 0.0
         if fraction >= 1.0:
             return T
+        from scipy.optimize import brentq  # on use: scipy.optimize costs about 1 s to import
+
         return T * brentq(lambda s: float(self(s)[0, 0]) - fraction, 0.0, 1.0, xtol=1e-12)
 
     @property

@@ -165,8 +165,15 @@ def analytic_dynamics(robot: Robot, check: bool = True) -> AnalyticDynamics:
         q = rng.uniform(-np.pi, np.pi, (robot.n, 16))
         qd = rng.uniform(-3, 3, (robot.n, 16))
         qdd = rng.uniform(-20, 20, (robot.n, 16))
-        with np.errstate(all="ignore"):
-            ours = dyn.reference_torque(q, qd, qdd)
+        try:
+            with np.errstate(all="ignore"):
+                ours = dyn.reference_torque(q, qd, qdd)
+        except ArithmeticError as exc:  # a parameter the formulas divide by is 0 (a link's l1 = 0)
+            raise InputError(
+                f'{robot.path}: dynamics = "analytic": the thesis\'s {name} cannot be evaluated for this '
+                f"model ({exc.__class__.__name__}: {exc}: a link length or centre of mass of 0); "
+                'use dynamics = "rnea"'
+            ) from None
         err = float(np.max(np.abs(ours - MujocoDynamics(robot).torque(q, qd, qdd))))
         if not err <= ANALYTIC_CHECK_TOL:
             raise InputError(

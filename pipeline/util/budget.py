@@ -103,3 +103,39 @@ def collocation(joints: int, mesh: int, what: str) -> Need:
 def samples(joints: int, count: int, per_sample: int, what: str) -> Need:
     """A sampled motion (a simulation's steps, an export's rows, a peak grid)."""
     return Need(what, FLOAT * count * joints * per_sample)
+
+
+LIMIT_KINDS = 5  # position, velocity, acceleration, torque, jerk: two bounds each per joint and node
+RULE_NODES_MAX = 16384  # Gauss-Legendre nodes at most: Romberg's finest level has as many panels
+RULE_SECONDS_PER_NODE2 = 2.5e-8  # building an N-node rule: about this times N^2 s (measured, 1000-8000)
+
+
+def peak_grid(joints: int, terms: int, points: int, what: str) -> Need:
+    """The peak objective's and the limits' constraint nodes: the terms' values there and, per
+    node, up to two rows per joint and limit kind of the constraint Jacobian."""
+    weights = joints * terms
+    floats = points * (12 * terms + 2 * LIMIT_KINDS * joints * (weights + 1))
+    return Need(what, FLOAT * floats)
+
+
+def check_rule(nodes: int, what: str) -> None:
+    """Refuse (one line) a Gauss-Legendre rule whose construction alone would take minutes: its
+    nodes are found by Newton's method on P_N, O(N^2) work (:func:`pipeline.ritz.quadrature.legendre_gauss`)."""
+    if nodes > RULE_NODES_MAX:
+        count = str(nodes) if nodes < 10**12 else f"about 10^{len(str(nodes)) - 1}"
+        seconds = RULE_SECONDS_PER_NODE2 * float(min(nodes, 10**150)) ** 2  # an int beyond float range too
+        raise InputError(
+            f"{what}: a Gauss-Legendre rule of {count} nodes needs O(N^2) work to build, about "
+            f"{_duration(seconds)} here; at most {RULE_NODES_MAX} nodes (Romberg's finest level, "
+            f"about {_duration(RULE_SECONDS_PER_NODE2 * RULE_NODES_MAX**2)})"
+        )
+
+
+def _duration(seconds: float) -> str:
+    if seconds < 120:
+        return f"{seconds:.3g} s"
+    if seconds < 7200:
+        return f"{seconds / 60:.3g} min"
+    if seconds < 2 * 86400:
+        return f"{seconds / 3600:.3g} h"
+    return f"{seconds / 86400:.3g} days"

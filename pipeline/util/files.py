@@ -1,4 +1,11 @@
-"""Writing files so that a killed run never leaves a half-written file under its final name."""
+"""Writing files so that a killed run never leaves a half-written file under its final name.
+
+Every writer of the package goes through :func:`atomic_path` (or :func:`write_text` and
+:func:`write_json` on it): an output path must be a regular file or not exist
+(:func:`output_target`): a symbolic link is followed and its target replaced, the link left as
+it was; a device node, FIFO, socket or folder is refused in one line. :func:`all_or_nothing`
+holds the renames of several writes back until all have finished, so that a refused one leaves
+none of them in place, and the files of an earlier run as they were."""
 
 from __future__ import annotations
 
@@ -9,7 +16,9 @@ import hashlib
 import json
 import os
 import shutil
+import stat
 import tempfile
+import threading
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
@@ -94,6 +103,140 @@ def _problem(exc: OSError) -> str:
     return exc.strerror or type(exc).__name__
 
 
+_KINDS = (  # what an output path must not be, by its st_mode test, as a message names it
+    (stat.S_ISCHR, "a character device"),
+    (stat.S_ISBLK, "a block device"),
+    (stat.S_ISFIFO, "a FIFO (named pipe)"),
+    (stat.S_ISSOCK, "a socket"),
+    (stat.S_ISDIR, "a folder"),
+)
+
+
+def output_target(path: str | Path) -> Path:
+    """The file a write to ``path`` replaces: ``path`` itself, or, where it is a symbolic link
+    (or lies in a linked folder), the file the link leads to, so that the link keeps pointing
+    where it pointed and its target gets the new content.
+
+    A write must never replace anything but a regular file: renaming a temporary over
+    ``/dev/null`` (as root) or a FIFO would replace the node for every other user of it.
+
+    Raises:
+        OutputError: ``path`` is empty, or it (or its link's target) is a device node, a FIFO, a
+            socket or a folder, or its links loop, or a link points into a folder that does not
+            exist. One line, naming the path.
+    """
+    text = os.fspath(path)
+    if text == "":
+        raise OutputError("an empty output path: give a file name")
+    path = Path(text)
+    try:
+        is_link = path.is_symlink()
+        target = Path(os.path.realpath(path))
+        st = os.stat(target)  # follows: ELOOP for a loop that realpath left unresolved
+    except (FileNotFoundError, NotADirectoryError):  # not there (yet): its folder's check says the rest
+        st = None
+    except OSError as exc:
+        raise OutputError(f"{path}: cannot be written: {_problem(exc)}") from None
+    shown = f"{path} (a link to {target})" if is_link else str(path)
+    if st is None:
+        if is_link and not target.parent.is_dir():
+            raise OutputError(f"{shown}: cannot be written: the link points into a folder that does not exist")
+        return target
+    for test, kind in _KINDS:
+        if test(st.st_mode):
+            raise OutputError(f"{shown}: is {kind}, not a regular file; refused (only a regular file is replaced)")
+    if not stat.S_ISREG(st.st_mode):
+        raise OutputError(f"{shown}: is not a regular file; refused (only a regular file is replaced)")
+    return target
+
+
+class _Stage:
+    """The renames that :func:`all_or_nothing` holds back: (temporary, target) in write order."""
+
+    def __init__(self) -> None:
+        self.pending: list[tuple[Path, Path]] = []
+
+    @property
+    def targets(self) -> set[Path]:
+        return {target for _, target in self.pending}
+
+    def discard(self) -> None:
+        for tmp, _ in self.pending:
+            _LIVE_PARTS.discard(tmp)
+            with contextlib.suppress(OSError):
+                tmp.unlink()
+        self.pending.clear()
+
+    def commit(self) -> None:
+        """Rename every temporary into place. Each old file is first hard-linked to a backup
+        (a ``.part`` name, swept like any temporary if the process is killed here), so that a
+        rename that fails half way puts back the files already replaced, and removes the ones
+        that did not exist."""
+        done: list[tuple[Path, Path | None]] = []  # (target, its backup: None where it was new)
+        backups: list[Path] = []
+        try:
+            for tmp, target in self.pending:
+                backup = None
+                if os.path.lexists(target):
+                    backup = target.with_name(f".{target.name}.pid{os.getpid()}.{os.urandom(4).hex()}.old{PART_SUFFIX}")
+                    try:
+                        os.link(target, backup)
+                    except OSError:  # no hard links here (or none allowed): the old file cannot come back
+                        backup = None
+                    else:
+                        _LIVE_PARTS.add(backup)
+                        backups.append(backup)
+                os.replace(tmp, target)
+                _LIVE_PARTS.discard(tmp)
+                done.append((target, backup))
+        except OSError as exc:
+            for old, backup in reversed(done):
+                with contextlib.suppress(OSError):
+                    if backup is not None:
+                        os.replace(backup, old)
+                    else:
+                        old.unlink()
+            self.discard()
+            raise OutputError(f"{target}: cannot be written: {_problem(exc)}") from None
+        finally:
+            for backup in backups:
+                _LIVE_PARTS.discard(backup)
+                with contextlib.suppress(OSError):
+                    backup.unlink()
+        self.pending.clear()
+
+
+_STAGE = threading.local()  # the open all_or_nothing of this thread (a writer's own threads see none)
+
+
+@contextlib.contextmanager
+def all_or_nothing() -> Iterator[_Stage]:
+    """Hold back the final renames of every :func:`atomic_path` write the body makes (in this
+    thread) until the body has ended: then all are made together; on any exception none is,
+    the temporaries are removed, and every file the body would have replaced is left as it was
+    (a refused command writes nothing, and leaves no mix of new files and old). Nested, the
+    inner one joins the outer.
+
+    Yields the stage, whose ``targets`` are the paths written so far (not yet in place).
+    """
+    outer = getattr(_STAGE, "stage", None)
+    if outer is not None:
+        yield outer
+        return
+    stage = _Stage()
+    _STAGE.stage = stage
+    try:
+        yield stage
+    except BaseException:
+        stage.discard()
+        raise
+    else:
+        stage.commit()
+    finally:
+        _STAGE.stage = None
+        stage.discard()  # the commit's leftovers, if it failed
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | Path, verify: Callable[[Path], None] | None = None) -> Iterator[Path]:
     """Yield a temporary path next to ``path``; on success it is checked and renamed to ``path``.
@@ -104,14 +247,20 @@ def atomic_path(path: str | Path, verify: Callable[[Path], None] | None = None) 
     temporary file is removed and ``path`` is untouched; a temporary that a killed process left
     is removed by the next write into the folder (:func:`sweep_stale_parts`).
 
+    ``path`` must be a regular file or not exist (:func:`output_target`): a symbolic link is
+    followed, and its target replaced; anything else is refused before the temporary exists.
+    Inside :func:`all_or_nothing` the rename waits for the end of its body.
+
     Raises:
-        OutputError: the folder cannot be created or written, or the disk is full.
+        OutputError: the path is not a regular file, the folder cannot be created or written,
+            or the disk is full.
     """
     path = Path(path)
+    target = output_target(path)
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        sweep_stale_parts(path.parent)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.pid{os.getpid()}.", suffix=PART_SUFFIX, dir=path.parent)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        sweep_stale_parts(target.parent)
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.pid{os.getpid()}.", suffix=PART_SUFFIX, dir=target.parent)
     except OSError as exc:
         raise OutputError(f"{path}: cannot be written: {_problem(exc)}") from None
     os.close(fd)
@@ -119,18 +268,26 @@ def atomic_path(path: str | Path, verify: Callable[[Path], None] | None = None) 
     # mkstemp makes the file owner-only; give the final file the usual permissions
     umask = os.umask(0)
     os.umask(umask)
-    with live_temporary(tmp_path):
-        try:
-            os.chmod(tmp_path, 0o666 & ~umask)
-            yield tmp_path
-            if verify is not None:
-                verify(tmp_path)
-            with open(tmp_path, "rb+") as f:
-                os.fsync(f.fileno())
-            os.replace(tmp_path, path)
-        except OSError as exc:
-            raise OutputError(f"{path}: cannot be written: {_problem(exc)}") from None
-        finally:
+    stage: _Stage | None = getattr(_STAGE, "stage", None)
+    staged = False
+    _LIVE_PARTS.add(tmp_path)
+    try:
+        os.chmod(tmp_path, 0o666 & ~umask)
+        yield tmp_path
+        if verify is not None:
+            verify(tmp_path)
+        with open(tmp_path, "rb+") as f:
+            os.fsync(f.fileno())
+        if stage is not None:
+            stage.pending.append((tmp_path, target))
+            staged = True
+        else:
+            os.replace(tmp_path, target)
+    except OSError as exc:
+        raise OutputError(f"{path}: cannot be written: {_problem(exc)}") from None
+    finally:
+        if not staged:
+            _LIVE_PARTS.discard(tmp_path)
             with contextlib.suppress(OSError):
                 tmp_path.unlink()
 
@@ -139,7 +296,7 @@ def require_room(path: str | Path, need: float, what: str) -> None:
     """Refuse (one line) to write ``what`` (about ``need`` bytes) at ``path`` when the disk it goes
     to has less free space: some writers cannot be trusted to fail cleanly on a full disk (the
     Rerun SDK's file sink blocks for ever)."""
-    folder = Path(path).parent
+    folder = Path(os.path.realpath(path)).parent  # a link's target's disk
     while not folder.exists() and folder != folder.parent:
         folder = folder.parent
     try:

@@ -13,14 +13,22 @@ SHA-256 in ``NAME-KEY.so.sha256`` beside it.
   the process with SIGBUS when they are touched.
 * The compiler runs in a session (process group) of its own; at its timeout the whole group is
   killed (``cc`` and its ``cc1``, ``as``, ``ld``), not only ``cc``.
-* A build that failed or timed out leaves ``NAME-KEY.so.failed`` (the reason, one line): later
-  processes warn once and take their fallback instead of compiling again (removing the file
-  retries).
+* A build that failed or timed out leaves ``NAME-KEY.so.failed`` (NAME: the model's fingerprint
+  for its dynamics kernels; the reason on its first line, then the library and, for a timeout,
+  the seconds it had): later processes warn once and take their fallback instead of compiling
+  again (removing the file retries; so does a timeout of more seconds than the failed build had).
 * A temporary build folder a killed run left (its process gone, or older than an hour) is removed
-  when the next build in the cache folder starts.
+  by the next process that asks the cache folder for a library (cached or not), once per process.
+* A cached library or checksum that is not a regular file (a FIFO would block its reader for
+  ever) is damage like any other: rebuilt.
 
 Loading returns ``None`` after one warning where no library can be had; the callers fall back
 (the dynamics kernels to CasADi's virtual machine, the solver to its Python engine).
+
+A compile takes from a second (a 2-joint arm) to about a minute (a 7-joint arm's generated C is
+600 kB): before it starts, :func:`build` logs a :class:`CompileNotice` at INFO to :data:`LOG`
+(what, where it is kept, about how long: :func:`compile_seconds`). Nothing shows it by default;
+the command line prints it as one line.
 """
 
 from __future__ import annotations
@@ -28,11 +36,13 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import hashlib
+import logging
 import os
 import re
 import shutil
 import signal
 import socket
+import stat
 import subprocess
 import tempfile
 import time
@@ -41,7 +51,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from pipeline.util.files import OutputError, live_temporary, write_text
+from pipeline.util.files import OutputError, live_temporary, sweep_stale_parts, write_text
 
 # -O3: the solver's assembly loops (rows of the band) vectorise; no -march=native, so a cached
 # library also runs on another CPU of the same architecture sharing the home folder
@@ -61,6 +71,9 @@ KEY_PREFIX = "pipeline-library-key:"  # each library's sources embed this + its 
 # library copied over another's, checksum and all, is still told apart
 KEY_DEFINE = "PIPELINE_LIBRARY_KEY"
 _KEY_VERSION = b"pipeline.util.native 1"  # bump when the build itself changes
+
+
+LOG = logging.getLogger(__name__)  # first-compile notices (INFO); the command line shows them
 
 
 def cache_dir() -> Path:
@@ -154,10 +167,11 @@ class BuildError(Exception):
     """A build that gave no library; ``remember``: a compiler's failure (or timeout), which a
     later process would only repeat, as opposed to one of our own writes (a full disk)."""
 
-    def __init__(self, reason: str, remember: bool):
+    def __init__(self, reason: str, remember: bool, timeout: float | None = None):
         super().__init__(reason)
         self.reason = reason
         self.remember = remember
+        self.timeout = timeout  # the seconds the compiler had, where it ran out of them
 
 
 _WARNED: set[str] = set()
@@ -179,13 +193,16 @@ def _damage(lib_path: Path) -> str | None:
     """None if the cached library is whole and is this one (its checksum and identity match),
     else what is wrong ("missing" where there is none to speak of)."""
     try:
+        if not _regular(lib_path):
+            return "it is not a regular file"
         data = lib_path.read_bytes()
     except FileNotFoundError:
         return "missing"
     except OSError as exc:
         return exc.strerror or type(exc).__name__
     try:
-        expected = checksum_path(lib_path).read_text().strip()
+        # a FIFO in its place would block the read for ever
+        expected = checksum_path(lib_path).read_text().strip() if _regular(checksum_path(lib_path)) else ""
     except FileNotFoundError:
         # a build renames its library into place before its checksum: likely one in progress
         # (or a copy without its checksum); rebuilt without a word
@@ -197,6 +214,11 @@ def _damage(lib_path: Path) -> str | None:
     if _identity(lib_path) not in data:
         return "it is another library"
     return None
+
+
+def _regular(path: Path) -> bool:
+    """Whether ``path`` (followed if a link) is a regular file. Raises FileNotFoundError."""
+    return stat.S_ISREG(os.stat(path).st_mode)
 
 
 def _cached_library_is_whole(lib_path: Path) -> bool:
@@ -291,7 +313,7 @@ def _run_compiler(cmd: list[str], cwd: str, timeout: float) -> None:
         _out, err = proc.communicate(timeout=timeout)
     except subprocess.TimeoutExpired:
         _kill_group(proc)
-        raise BuildError(f"no library within {timeout:g} s", remember=True) from None
+        raise BuildError(f"no library within {timeout:g} s", remember=True, timeout=timeout) from None
     except BaseException:
         _kill_group(proc)
         raise
@@ -357,12 +379,58 @@ def _compile_library(cc: str, recipe: Recipe, lib_path: Path) -> None:
         failure_path(lib_path).unlink(missing_ok=True)
 
 
-def _remembered_failure(lib_path: Path) -> str | None:
+_TIMEOUT_FIELD = "timeout_s:"  # a failure marker's line: the seconds a build that ran out of time had
+
+
+def _failure_text(lib_path: Path, exc: BuildError) -> str:
+    """What a failure marker holds: the reason (one line), the library, the timeout it ran out of."""
+    lines = [exc.reason, f"library: {lib_path.name}"]
+    if exc.timeout is not None:
+        lines.append(f"{_TIMEOUT_FIELD} {exc.timeout:g}")
+    return "\n".join(lines) + "\n"
+
+
+def _marker_lines(lib_path: Path) -> list[str] | None:
+    """The failure marker's lines (None: there is none)."""
+    marker = failure_path(lib_path)
     try:
-        text = failure_path(lib_path).read_text(errors="replace").strip()
+        if not _regular(marker):
+            return ["the failure marker is not a regular file"]
+        text = marker.read_text(errors="replace").strip()
     except OSError:
         return None
-    return text.splitlines()[0] if text else "no reason given"
+    return text.splitlines() or ["no reason given"]
+
+
+def _remembered_failure(lib_path: Path) -> str | None:
+    lines = _marker_lines(lib_path)
+    return None if lines is None else lines[0]
+
+
+def _remembered_timeout(lib_path: Path) -> float | None:
+    """The seconds a remembered build had when it ran out of time (None: it failed otherwise)."""
+    for line in _marker_lines(lib_path) or ():
+        if line.startswith(_TIMEOUT_FIELD):
+            try:
+                return float(line[len(_TIMEOUT_FIELD) :])
+            except ValueError:
+                return None
+    return None
+
+
+_SWEPT: set[Path] = set()  # the cache folders this process has swept
+
+
+def sweep_once(folder: Path) -> None:
+    """Remove what killed runs left in a cache folder (build folders, temporaries), once per
+    process: the first library asked for there sweeps it, cached or not, so leftovers do not
+    wait for the next compile, which may never come."""
+    if folder in _SWEPT:
+        return
+    _SWEPT.add(folder)
+    removed = sweep_stale_builds(folder) + sweep_stale_parts(folder)
+    if removed:
+        LOG.debug("removed %d leftovers of killed runs from %s", len(removed), folder)
 
 
 def library_path(recipe: Recipe, cc: str) -> Path:
@@ -370,6 +438,60 @@ def library_path(recipe: Recipe, cc: str) -> Path:
     reduced to letters, digits, ``_``, ``.`` and ``-``: it also goes into a C string)."""
     name = re.sub(r"[^A-Za-z0-9_.-]", "_", recipe.name) or "library"
     return cache_dir() / f"{name}-{recipe.key(cc)}.so"
+
+
+# The time of a compile with -O3, measured (gcc 12, 2-core x86-64 VM) for the dynamics kernels of
+# the 14 arms of models/ and tests/data (14 to 709 kB of CasADi's C: 0.7 to 55 s) and the SUMT
+# stage (50 kB of the package's own C: 4.7 to 7.3 s), fitted by least squares in log space:
+# seconds = 0.016 kB_generated^1.23 + 0.12 kB_sources, within 25 % of every measurement.
+# Generated straight-line code is cheap per byte but its cost grows faster than its size; the
+# package's loops are dearer per byte (-O3 vectorises them).
+GENERATED_SECONDS, GENERATED_EXPONENT = 0.016, 1.23  # per kB of generated C, to the power
+SOURCE_SECONDS_PER_KB = 0.12  # per kB of the sources and headers
+
+
+def compile_seconds(recipe: Recipe) -> float:
+    """About how long compiling ``recipe`` takes (the rule above: a guide, the machine and the
+    compiler change it severalfold)."""
+    generated = sum(len(text.encode()) for _, text in recipe.generated) / 1000.0
+    sources = (source_bytes(recipe) - 1000.0 * generated) / 1000.0
+    return GENERATED_SECONDS * generated**GENERATED_EXPONENT + SOURCE_SECONDS_PER_KB * sources
+
+
+def source_bytes(recipe: Recipe) -> int:
+    """The size of the C a recipe compiles: its generated text, sources and headers."""
+    size = sum(len(text.encode()) for _, text in recipe.generated)
+    for p in (*recipe.sources, *recipe.headers):
+        with contextlib.suppress(OSError):
+            size += p.stat().st_size
+    return size
+
+
+@dataclass(frozen=True)
+class CompileNotice:
+    """A library about to be compiled: :func:`build` logs one to :data:`LOG` (INFO) first."""
+
+    what: str  # the library as the line names it, e.g. "the dynamics kernels of a 6-joint model"
+    library: str  # the recipe's name (the dynamics kernels': the model's fingerprint)
+    folder: Path  # the cache that keeps it
+    source_bytes: int  # the C it compiles
+    seconds: float  # about how long it takes (compile_seconds)
+    reason: str  # "first use", or why the cached library is rebuilt
+
+    def line(self, what: str | None = None) -> str:
+        """``compiling WHAT (first use; cached for later runs in DIR): about N s``."""
+        return (
+            f"compiling {what or self.what} ({self.reason}; cached for later runs in {self.folder}): "
+            f"about {max(1, round(self.seconds))} s"
+        )
+
+
+def _announce(recipe: Recipe, what: str, lib_path: Path, reason: str) -> None:
+    if LOG.isEnabledFor(logging.INFO):
+        notice = CompileNotice(
+            what, recipe.name, lib_path.parent, source_bytes(recipe), compile_seconds(recipe), reason
+        )
+        LOG.info(notice.line(), extra={"compile_notice": notice})
 
 
 def require_compiler(fallback: str) -> str | None:
@@ -380,10 +502,11 @@ def require_compiler(fallback: str) -> str | None:
     return cc
 
 
-def build(recipe: Recipe, what: str, fallback: str) -> Path | None:
+def build(recipe: Recipe, what: str, fallback: str, notice: str | None = None) -> Path | None:
     """The cached library of ``recipe`` (built if need be), or None after one warning.
 
-    ``what`` names the library in the warnings, ``fallback`` says what runs instead."""
+    ``what`` names the library in the warnings, ``fallback`` says what runs instead, ``notice``
+    names it in the :class:`CompileNotice` logged before a compile (default: ``what``)."""
     cc = require_compiler(fallback)
     if cc is None:
         return None
@@ -392,32 +515,43 @@ def build(recipe: Recipe, what: str, fallback: str) -> Path | None:
     except OSError as exc:  # a source that cannot be read: the installation is broken
         warn_once(f"the sources of {what} cannot be read ({exc}): {fallback}")
         return None
+    sweep_once(lib_path.parent)
     damage = _damage(lib_path)
     if damage is None:
         return lib_path
     earlier = _remembered_failure(lib_path)
+    retry = None
     if earlier is not None:
-        warn_once(
-            f"building {what} with {cc} failed in an earlier run ({earlier}); not retried "
-            f"(remove {failure_path(lib_path)} to retry): {fallback}"
-        )
-        return None
+        limit, now = _remembered_timeout(lib_path), compile_timeout()
+        if limit is not None and now > limit:  # the compiler is given more time than it ran out of
+            retry = f"the earlier build ran out of its {limit:g} s; {COMPILE_TIMEOUT_ENV} gives {now:g} s"
+        else:
+            more = f", or set {COMPILE_TIMEOUT_ENV} above {limit:g}" if limit is not None else ""
+            warn_once(
+                f"building {what} with {cc} failed in an earlier run ({earlier}); not retried "
+                f"(remove {failure_path(lib_path)} to retry{more}): {fallback}"
+            )
+            return None
     if damage != "missing":
         warn_once(f"the cached {what} {lib_path} was damaged ({damage}): rebuilt")
+    reason = retry or ("first use" if damage == "missing" else "the cached one was damaged")
+    # the warnings' name as the notice's: "the compiled SUMT stage (6 joints)" -> "the SUMT stage for 6 joints"
+    label = notice or re.sub(r" \((\d+ joints?)\)$", r" for \1", what.replace("the compiled ", "the ", 1))
+    _announce(recipe, label, lib_path, reason)
     try:
         _compile_library(cc, recipe, lib_path)
     except BuildError as exc:
         if exc.remember:
             with contextlib.suppress(OutputError):
-                write_text(failure_path(lib_path), exc.reason + "\n")
+                write_text(failure_path(lib_path), _failure_text(lib_path, exc))
         warn_once(f"building {what} with {cc} failed ({exc.reason}): {fallback}")
         return None
     return lib_path
 
 
-def load(recipe: Recipe, what: str, fallback: str) -> ctypes.CDLL | None:
+def load(recipe: Recipe, what: str, fallback: str, notice: str | None = None) -> ctypes.CDLL | None:
     """:func:`build`, then load the library (None after one warning where it cannot be)."""
-    lib_path = build(recipe, what, fallback)
+    lib_path = build(recipe, what, fallback, notice)
     if lib_path is None:
         return None
     try:

@@ -57,20 +57,47 @@ def _python_package(name: str) -> list[Path]:
     return [Path(p) for p in (spec.submodule_search_locations or [])] if spec else []
 
 
+class UnsafePathError(InputError):
+    """A path that leaves its package or cannot be resolved (a symlink loop): refused, never
+    taken for a missing file."""
+
+
+def resolved(path: Path, where: str) -> Path:
+    """``path.resolve()``, with a symlink loop (RuntimeError in Python 3.11, OSError ELOOP) as
+    one line naming the path."""
+    try:
+        return path.resolve()
+    except (RuntimeError, OSError) as exc:
+        why = "is a symlink loop" if isinstance(exc, RuntimeError) else f"cannot be resolved: {exc.strerror or exc}"
+        raise UnsafePathError(f"{where}: {str(path)!r} {why}") from None
+
+
 def resolve_package(uri: str, base: Path | None, where: str) -> Path:
-    """The file a ``package://NAME/rest`` URI names (see the module docstring).
+    """The file a ``package://NAME/rest`` URI names (see the module docstring). The file must lie
+    inside its package's folder: a ``..`` component, an absolute path or a symlink out of it is
+    refused (a URI names a file of that package, never another one).
 
     Raises:
-        InputError: the package or the file is not found (the message lists where it looked).
+        InputError: the package or the file is not found (the message lists where it looked), the
+        path leaves the package, or it is a symlink loop.
     """
     rest = uri[len(PACKAGE_PREFIX) :]
     name, _, sub = rest.partition("/")
     if not name or not sub:
         raise InputError(f"{where}: {uri!r} is not a package://NAME/PATH URI")
+    parts = sub.replace("\\", "/").split("/")
+    if ".." in parts or sub.startswith("/") or name in (".", ".."):
+        raise UnsafePathError(f"{where}: {uri!r}: a package:// path may not leave its package ({name!r}): '..' in it")
     roots = package_roots(name, base)
     for root in roots:
-        if (root / sub).exists():
-            return root / sub
+        candidate = root / sub
+        if candidate.exists() or candidate.is_symlink():
+            real, top = resolved(candidate, where), resolved(root, where)
+            if not real.is_relative_to(top):
+                raise UnsafePathError(
+                    f"{where}: {uri!r}: resolves to {real}, outside the package {name!r} at {top} (a symlink out of it)"
+                )
+            return candidate
     if roots:
         raise InputError(f"{where}: {uri!r}: package {name!r} is at {roots[0]}, but it has no {sub}")
     raise InputError(
@@ -84,4 +111,4 @@ def resolve_model_reference(reference: str, task_dir: Path, where: str) -> Path:
     if reference.startswith(PACKAGE_PREFIX):
         return resolve_package(reference, task_dir, where)
     path = Path(reference)
-    return path if path.is_absolute() else (task_dir / path).resolve()
+    return path if path.is_absolute() else resolved(task_dir / path, where)

@@ -2,6 +2,7 @@
 
 import ast
 import json
+import os
 import re
 import subprocess
 import sys
@@ -380,3 +381,163 @@ def test_bench_refuses_scaling_with_no_scaling_in_one_line(capsys):
     lines = cap.err.strip().splitlines()
     assert cap.out == "" and len(lines) == 1
     assert "--no-scaling" in lines[0] and "--scaling" in lines[0]
+
+
+# ---------------------------------------------------------------------------------------------
+# every non-zero exit says why in exactly one `error:` line; the result is still printed
+# ---------------------------------------------------------------------------------------------
+
+
+def _errors(err: str) -> list[str]:
+    return [line for line in err.splitlines() if line.startswith("error:")]
+
+
+def _one_iteration(monkeypatch):
+    """SUMT (and the compiled Newton loop) stopped after one Newton step of one stage."""
+    import functools
+
+    from pipeline.solvers import sumt
+
+    monkeypatch.setattr(sumt, "Options", functools.partial(sumt.Options, max_newton=1, max_outer=1))
+
+
+@pytest.mark.parametrize("json_flag", [["--json"], []])
+def test_a_solve_stopped_by_its_iteration_limit_says_where(json_flag, capsys, monkeypatch):
+    _one_iteration(monkeypatch)
+    assert main(["solve", str(TASKS / "task_cd.toml"), *json_flag]) == 1
+    cap = capsys.readouterr()
+    if json_flag:
+        assert json.loads(cap.out)["status"] == "max_iterations"
+    else:
+        assert "solver    max_iterations" in cap.out
+    (line,) = _errors(cap.err)
+    for words in ("max_iterations", "1 SUMT stage(s)", "1 Newton iterations", "2 trig term(s) per joint"):
+        assert words in line, line
+
+
+def test_automatic_terms_that_do_not_settle_say_at_which_count(capsys, monkeypatch):
+    from pipeline.solvers import auto_terms
+
+    monkeypatch.setattr(auto_terms, "AUTO_TERMS_MAX", 2)  # the first count (8) is already past it
+    assert main(["solve", str(TASKS / "task_cd.toml"), "--n-terms", "auto", "--json"]) == 1
+    cap = capsys.readouterr()
+    assert json.loads(cap.out)["status"] == "terms_not_settled"
+    (line,) = _errors(cap.err)
+    assert "8 trig term(s) per joint (automatic; tried 8)" in line and "does not settle" in line, line
+
+
+def test_automatic_terms_stop_within_the_time_allowed_and_say_so(capsys):
+    """A doubling predicted to end past --terms-seconds is not started: the last count's optimum
+    is the result, with its estimate, status terms_not_settled and one error line (exit 1)."""
+    args = ["solve", str(TASKS / "task_cd.toml"), "--n-terms", "auto", "--terms-seconds", "1e-6", "--json"]
+    assert main(args) == 1
+    cap = capsys.readouterr()
+    out = json.loads(cap.out)
+    assert out["status"] == "terms_not_settled" and out["n_terms"] == 8
+    assert [h["n_terms"] for h in out["terms_history"]] == [8] and out["terms_history"][0]["seconds"] > 0
+    (line,) = _errors(cap.err)
+    assert "automatic terms stopped at 8 per joint" in line and "past the 1e-06 s allowed" in line, line
+    assert main(["solve", str(TASKS / "task_cd.toml"), "--terms-seconds", "0"]) == 2
+    assert "--terms-seconds: must be a positive number" in capsys.readouterr().err
+
+
+def test_a_replay_of_a_plan_that_did_not_converge_says_so(capsys):
+    """The replay itself is within its tolerance; the plan it replays is not an optimum: exit 1
+    and one error line saying where the plan's solve stopped."""
+    args = ["simulate", str(TASKS / "task_cd.toml"), "--n-terms", "auto", "--terms-seconds", "1e-6", "--json"]
+    assert main(args) == 1
+    cap = capsys.readouterr()
+    out = json.loads(cap.out)
+    assert out["plan"]["status"] == "terms_not_settled" and out["within_tolerance"] is True
+    (line,) = _errors(cap.err)
+    assert line.startswith("error: the plan did not converge: terms_not_settled"), line
+
+
+def test_an_infeasible_solve_says_so_in_json_too(capsys):
+    # the PUMA's least time within its torque limits is 0.39 s: in 0.05 s no motion keeps within them
+    assert main(["solve", str(TASKS / "task_puma560.toml"), "--T", "0.05", "--n-terms", "0", "--json"]) == 1
+    cap = capsys.readouterr()
+    assert json.loads(cap.out)["status"] == "infeasible"
+    (line,) = _errors(cap.err)
+    assert "no motion of this program keeps within the limits at T = 0.05 s" in line, line
+
+
+def test_collocation_stopped_by_its_iteration_limit_says_where(capsys, monkeypatch):
+    from pipeline.solvers import collocation
+
+    monkeypatch.setitem(collocation.IPOPT_OPTIONS, "ipopt.max_iter", 2)
+    # a mesh no other test uses: no NLP built with the usual options is reused
+    assert main(["collocate", str(TASKS / "task_cd.toml"), "--mesh", "13", "--json"]) == 1
+    cap = capsys.readouterr()
+    assert json.loads(cap.out)["status"] == "max_iterations"
+    (line,) = _errors(cap.err)
+    assert "13 mesh points" in line and "Maximum_Iterations_Exceeded" in line and "2 iterations" in line, line
+
+
+def test_a_mesh_refinement_that_does_not_settle_says_by_how_much(capsys, monkeypatch):
+    from pipeline.solvers import refinement
+
+    monkeypatch.setattr(refinement, "REFINE_NODES", (5, 9))  # coarse meshes: 7 and 9 points differ
+    assert main(["collocate", str(TASKS / "task_cd.toml"), "--mesh", "7", "--refine"]) == 1
+    cap = capsys.readouterr()
+    assert "mesh        N=5" in cap.out and "converged   False" in cap.out
+    (line,) = _errors(cap.err)
+    assert re.search(r"relative change .* \(N = 7 and 9\) is [0-9.e-]+, above the tolerance 1e-06", line), line
+
+
+def test_an_export_of_a_motion_that_did_not_converge_says_why(tmp_path, capsys, monkeypatch):
+    out = tmp_path / "plan.csv"
+    with monkeypatch.context() as m:
+        _one_iteration(m)
+        assert main(["export", str(TASKS / "task_cd.toml"), "--out", str(out)]) == 1
+        cap = capsys.readouterr()
+        (line,) = _errors(cap.err)
+        assert "max_iterations" in line and line.endswith("the motion is still exported"), line
+        assert out.exists()
+        assert main(["solve", str(TASKS / "task_cd.toml"), "--json"]) == 1
+    saved = tmp_path / "result.json"
+    saved.write_text(capsys.readouterr().out)
+    assert main(["export", str(saved), "--task", str(TASKS / "task_cd.toml"), "--out", str(out)]) == 1
+    (line,) = _errors(capsys.readouterr().err)
+    assert "the saved result did not converge (status max_iterations)" in line, line
+
+
+# ---------------------------------------------------------------------------------------------
+# a library's first compile says so, once, from the command line only
+# ---------------------------------------------------------------------------------------------
+
+
+def test_a_first_compile_prints_one_line_and_a_cached_one_none(tmp_path):
+    env = {**os.environ, "PIPELINE_CACHE": str(tmp_path)}
+    cmd = [sys.executable, "-m", "pipeline", "solve", str(TASKS / "task_a_prime.toml"), "--dynamics", "rnea"]
+    cmd += ["--n-terms", "1", "--json"]
+    first = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, env=env, timeout=600)
+    assert first.returncode == 0, first.stderr
+    kernels = [line for line in first.stderr.splitlines() if line.startswith("compiling the dynamics kernels")]
+    assert len(kernels) == 1, first.stderr
+    assert re.fullmatch(
+        rf"compiling the dynamics kernels of arm2r\.xml \(first use; cached for later runs in "
+        rf"{re.escape(str(tmp_path))}\): about \d+ s",
+        kernels[0],
+    ), kernels[0]
+    assert first.stderr.index(kernels[0]) < first.stderr.index("compiling the SUMT stage for 2 joints")
+    second = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, env=env, timeout=600)
+    assert second.returncode == 0 and "compiling" not in second.stderr, second.stderr
+    assert json.loads(second.stdout)["objective_value"] == json.loads(first.stdout)["objective_value"]
+
+
+def test_the_library_compiles_in_silence_unless_asked(tmp_path, monkeypatch, capsys):
+    from pipeline.cli import common
+    from pipeline.util import native
+
+    monkeypatch.setenv("PIPELINE_CACHE", str(tmp_path))
+    source = 'const char pipeline_library_key[] = "pipeline-library-key:" PIPELINE_LIBRARY_KEY;\n'
+    quiet = native.Recipe.of("quiet", generated={"quiet.c": source})
+    assert native.build(quiet, "the test library", "nothing") is not None
+    assert capsys.readouterr().err == ""
+    told = native.Recipe.of("told", generated={"told.c": source})
+    with common.compile_notices():
+        assert native.build(told, "the test library", "nothing") is not None
+        assert native.build(told, "the test library", "nothing") is not None  # cached: no line
+    (line,) = capsys.readouterr().err.splitlines()
+    assert line == f"compiling the test library (first use; cached for later runs in {tmp_path}): about 1 s"

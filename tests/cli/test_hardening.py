@@ -561,7 +561,8 @@ def test_an_rrd_on_a_disk_that_fills_ends_in_one_line(tmp_path):
                 text=True,
                 timeout=120,
             )
-            lines = proc.stderr.strip().splitlines()
+            # simulate's one line on its integrator and step, then the error
+            lines = [x for x in proc.stderr.strip().splitlines() if not x.startswith("simulate: rk4, dt = ")]
             assert proc.returncode == 2 and len(lines) == 1, proc.stderr
             assert lines[0].startswith(f"error: {out / 'task_a.rrd'}: cannot be written"), proc.stderr
             assert not (out / "task_a.rrd").exists() and not list(out.glob(".*.part"))

@@ -2,12 +2,13 @@
 trade-off between time and effort (issue 12).
 
 Per task (the thesis's 2R and 3R tasks with a stated motor, and one gallery arm with its own
-drive data completed by stated assumptions) four optima are compared on the same columns:
+drive data, models/README.md "Electrical drive data") four optima are compared on the same columns:
 minimum effort (objective 1), minimum electrical energy with a drive that recovers braking
 energy and with one that does not, and minimum time within the limits. Then, on one task, the
 least time against TOPP-RA (on the Ritz motion's own path, on the straight joint-space line) and
 the thesis's standard motion stretched to its least feasible T (:mod:`~pipeline.thesis.report.retiming`);
-and the trade-off between T and effort within the limits, as a figure.
+the trade-off between T and effort within the limits, as a figure; and a gallery task whose own
+objective is the electrical energy against its effort optimum (:mod:`~pipeline.thesis.report.electrical`).
 
 Every number is computed here. The solves are kept out of :meth:`Context.solve`'s cache on
 purpose (their keys start with ``"limits"``): the MuJoCo validation replays every program in that
@@ -32,7 +33,7 @@ from pipeline.problem.terms.limits import BOUND_EXCHANGE_RTOL
 from pipeline.solvers import driver, result, sumt
 from pipeline.tasks.experiment import Experiment, prepare
 from pipeline.thesis.experiments import TASKS
-from pipeline.thesis.report import retiming
+from pipeline.thesis.report import electrical, retiming
 from pipeline.thesis.report.base import Context, Section, md_table, num, pct, rel_diff
 
 KEY = "beyond_limits"
@@ -53,13 +54,18 @@ TORQUE_MARGIN = 1.2  # thesis tasks: torque limit = this times the T-fixed effor
 THESIS_MOTOR = {"torque_constant": 0.12, "resistance": 0.5}
 THESIS_GEARS = {"task_a_prime": (60.0, 40.0), "task_cd": (60.0, 100.0, 60.0)}
 
-# The PUMA 560's drives: gear ratios, rotor inertias, viscous and Coulomb friction from the model's
-# <custom> data (models/README.md, [RTB]/[C94]). It has no torque constants or resistances:
-# joint 2's Km = 0.228 N m/A is published ([RVC]); joints 1 and 3 take it as an estimate (the same
-# motor type, models/README.md); the wrist's Km and every winding resistance are ASSUMED here.
-GALLERY_TORQUE_CONSTANT = (0.228, 0.228, 0.228, 0.075, 0.075, 0.075)
-GALLERY_TORQUE_CONSTANT_SOURCE = ("estimate (joint 2's)", "published [RVC]", "estimate (joint 2's)") + ("assumed",) * 3
-GALLERY_RESISTANCE = (1.6, 1.6, 1.6, 4.0, 4.0, 4.0)  # ohm, assumed
+# The PUMA 560's drives are the model's <custom> data (models/README.md, "Electrical drive data"):
+# gear ratios, rotor inertias, viscous and Coulomb friction ([RTB]/[C94]); torque constants, joint
+# 2's Km = 0.228 N m/A published ([RVC]), joints 1 and 3 the same as an estimate (the same motor
+# type), the wrist's a real motor's datasheet value standing in (ASSUMED); winding resistances all
+# from datasheets standing in (ASSUMED). The labels below say which; a model without the arrays
+# falls back on the same values. The motors' viscous friction is counted once, in the model's joint
+# damping B G^2 (electrical.viscous_counted_once).
+GALLERY_TORQUE_CONSTANT = (0.228, 0.228, 0.228, 0.0306, 0.0306, 0.0306)
+GALLERY_TORQUE_CONSTANT_SOURCE = ("estimate (joint 2's)", "published [RVC]", "estimate (joint 2's)") + (
+    "datasheet stand-in, assumed",
+) * 3
+GALLERY_RESISTANCE = (1.25, 1.25, 1.25, 0.252, 0.252, 0.252)  # ohm, datasheet stand-ins, assumed
 
 # The PUMA's least time, solved to this SUMT tolerance (duality-gap bound and change of T below it
 # times 1 + T): at the default 1e-9 it converges too, but its exchange rounds re-solve from cold
@@ -140,21 +146,27 @@ def _thesis_case(ctx: Context, task: str) -> Case:
 
 def _gallery_case(ctx: Context, path: Path) -> Case:
     exp = _memo(ctx, ("prepare", str(path)), lambda: prepare(path))
-    model = exp.spec.drives
-    missing = [j for j, name in enumerate(exp.robot.joint_names) if not model.torque_constant[j] > 0]
+    model = electrical.viscous_counted_once(exp.spec.drives, exp.robot)
     kt, r = model.torque_constant.copy(), model.resistance.copy()
-    kt[missing] = np.asarray(GALLERY_TORQUE_CONSTANT)[missing]
-    r[r <= 0] = np.asarray(GALLERY_RESISTANCE)[r <= 0]
+    kt[~(kt > 0)] = np.asarray(GALLERY_TORQUE_CONSTANT)[~(kt > 0)]
+    r[~(r > 0)] = np.asarray(GALLERY_RESISTANCE)[~(r > 0)]
     source = dict(model.source)
     source["torque_constant"] = ", ".join(
-        f"{exp.robot.joint_names[j]} {GALLERY_TORQUE_CONSTANT_SOURCE[j]}" for j in missing
+        f"{name} {GALLERY_TORQUE_CONSTANT_SOURCE[j]}" for j, name in enumerate(exp.robot.joint_names)
     )
-    source["resistance"] = "assumed"
+    source["resistance"] = "datasheet stand-ins, assumed"
     drives = replace(model, torque_constant=kt, resistance=r, source=source)
+    once = [name for j, name in enumerate(exp.robot.joint_names) if model.viscous[j] != exp.spec.drives.viscous[j]]
     text = (
         f"the model's gears {' / '.join(f'{g:g}' for g in model.gear)}, rotor inertias, viscous and Coulomb "
-        f"friction ({', '.join(sorted(set(model.source.values())))}); Kt {' / '.join(f'{k:g}' for k in kt)} N m/A "
-        f"({source['torque_constant']}); R {' / '.join(f'{x:g}' for x in r)} ohm (assumed); the task's limits "
+        f"friction ({', '.join(sorted(set(exp.spec.drives.source.values())))}"
+        + (
+            f"; the viscous friction of {', '.join(once)} counted once, in the model's joint damping B G^2"
+            if once
+            else ""
+        )
+        + f"); Kt {' / '.join(f'{k:g}' for k in kt)} N m/A ({source['torque_constant']}); "
+        f"R {' / '.join(f'{x:g}' for x in r)} ohm ({source['resistance']}); the task's limits "
         f"({', '.join(k for k in lim.KINDS if np.any(exp.limits.limited(k)))})"
     )
     n = exp.robot.n
@@ -267,7 +279,9 @@ def comparison(ctx: Context, case: Case) -> tuple[str, dict]:
     measured = {row: _measure(case, r) for row, r in progs.items()}
     rec, burn = measured[ROWS[1]], measured[ROWS[2]]
     eff = measured["effort"]
-    copper = eff["energy_recovering"] - eff["mechanical_work"]
+    # the recovering drive's energy is copper losses + the arm's joint work + the motors' own friction
+    split = electrical.energy_split(case.exp, progs["effort"], drives=case.recovering)
+    copper, friction = float(np.sum(split["copper"])), float(np.sum(split["motor_friction"]))
     differ = {
         # what ignoring the drive's lost braking energy costs: the non-recovering energy of the
         # recovering optimum over that of its own optimum
@@ -287,6 +301,7 @@ def comparison(ctx: Context, case: Case) -> tuple[str, dict]:
         "rows": measured,
         "effort_optimum_copper_losses": copper,
         "effort_optimum_mechanical_work": eff["mechanical_work"],
+        "effort_optimum_motor_friction": friction,
         "optima_differ": differ,
         "seconds": time.perf_counter() - t0,
     }
@@ -295,7 +310,13 @@ def comparison(ctx: Context, case: Case) -> tuple[str, dict]:
     differ["differ"] = min(differ["not_recovering_extra"], differ["recovering_extra"]) > accuracy
     verdict = (
         f"On the effort optimum the copper losses are {num(copper, 2)} J and the mechanical work "
-        f"{num(eff['mechanical_work'], 2)} J. The recovering drive's optimum costs the non-recovering drive "
+        f"{num(eff['mechanical_work'], 2)} J"
+        + (
+            f" (and the motors' own friction {num(friction, 2)} J)"
+            if friction > 1e-9 * abs(eff["energy_recovering"])
+            else ""
+        )
+        + f". The recovering drive's optimum costs the non-recovering drive "
         f"{100 * differ['not_recovering_extra']:.3f} % more than its own optimum, the non-recovering drive's "
         f"optimum costs the recovering drive {100 * differ['recovering_extra']:.3f} % more than its own, and the "
         f"two motions are up to {differ['max_joint_difference_deg']:.2f} deg apart at a joint: "
@@ -437,9 +458,12 @@ def trade_off(ctx: Context, case: Case, fastest: result.ProgramResult) -> tuple[
 # ---------------------------------------------------------------------------------------------
 
 
-def limits_and_energy(ctx: Context, gallery: Path | None = GALLERY) -> Section:
+def limits_and_energy(
+    ctx: Context, gallery: Path | None = GALLERY, electrical_task: Path | None = electrical.TASK
+) -> Section:
     """The section: the comparison on each thesis task in ``ctx.experiments`` (of THESIS_TASKS) and
-    on the ``gallery`` task (None: none), the retiming checks and trade-off on the first."""
+    on the ``gallery`` task (None: none), the retiming checks and trade-off on the first, and the
+    electrical-energy task ``electrical_task`` against its effort optimum (None: none)."""
     t0 = time.perf_counter()
     cases = [_thesis_case(ctx, t) for t in THESIS_TASKS if t in ctx.experiments]
     if gallery is not None:
@@ -458,6 +482,9 @@ def limits_and_energy(ctx: Context, gallery: Path | None = GALLERY) -> Section:
     files += figs
     for d in data["tasks"].values():
         d.pop("_programs")
+    md_e = ""
+    if electrical_task is not None:
+        md_e, data["electrical"] = electrical.electrical_comparison(ctx, Path(electrical_task))
     data["retiming"]["task"] = data["trade_off"]["task"] = first.name
     data["seconds"] = time.perf_counter() - t0
     intro = (
@@ -478,6 +505,6 @@ def limits_and_energy(ctx: Context, gallery: Path | None = GALLERY) -> Section:
         f"{CHECK_NODES} times the nodes the non-recovering energy of any row changes by at most {change:.1e} of it "
         "(its integrand has the smoothed kink of max(P, 0), the hardest to integrate)."
     )
-    md = "\n\n".join([intro, *parts, check, md_r, md_t])
+    md = "\n\n".join([intro, *parts, check, md_r, md_t, *([md_e] if md_e else [])])
     md += f"\n\nThis section's compute: {data['seconds']:.1f} s."
     return Section(KEY, TITLE, md, data, files)

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 import time
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 
@@ -16,10 +16,18 @@ from pipeline.problem import limits as lim
 from pipeline.solvers import result
 from pipeline.solvers.retime import retime
 from pipeline.tasks import bindings
+from pipeline.tasks.experiment import Experiment
 from pipeline.thesis.report.base import Context, md_table, pct
 
-if TYPE_CHECKING:
-    from pipeline.thesis.report.limits import Case
+
+class Case(Protocol):
+    """What this section reads of a :class:`pipeline.thesis.report.limits.Case` (a protocol, so
+    that the two modules do not import each other)."""
+
+    name: str
+    exp: Experiment
+    limits: lim.Limits
+
 
 TOPPRA_RTOL = 0.01  # TOPP-RA's time on the Ritz path may be this much shorter (its own discretisation)
 STRETCH_SAMPLES = 2001  # grid of the standard motion's least feasible T (then checked by limits.usage)
