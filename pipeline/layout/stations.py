@@ -191,7 +191,10 @@ class Stations:
             _r, full, _ = self._error(x, target)
             return full[:3] if not self.pose_task else np.concatenate([full[:3], full[3:] * self._scale[-1]])
 
-        sol = least_squares(fun, q, method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15)
+        # Levenberg-Marquardt ("lm") needs at least as many residuals as joints: a redundant arm's
+        # pose task has fewer, where the trust-region method works
+        method = "lm" if len(fun(q)) >= len(q) else "trf"
+        sol = least_squares(fun, q, method=method, xtol=1e-15, ftol=1e-15, gtol=1e-15)
         return float(np.linalg.norm(sol.fun))
 
     # -- the continuation ----------------------------------------------------------------------

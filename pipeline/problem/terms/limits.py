@@ -95,8 +95,17 @@ class JointBounds(Term):
 
     def excess(self, sample: Sample, T: float, e: np.ndarray) -> np.ndarray:
         y = sample.tau if self.channel == 0 else sample.jerk if self.channel == JERK else sample.z[self.channel - 1]
-        rows = [side * (y[i] - v) / (abs(v) if v != 0 else 1.0) for i, side, v in self.sides]
+        rows = [side * (y[i] - v) / self._scale(i, v) for i, side, v in self.sides]
         return np.array(rows).reshape(len(rows), -1) / BOUND_EXCHANGE_RTOL
+
+    def _scale(self, i: int, v: float) -> float:
+        """What an excess over the bound ``v`` of joint ``i`` is relative to: as the limits' usage
+        measures it (pipeline.problem.limits), so that a motion the exchange accepts is within
+        them by that check too: a position range's half-span (one-sided: ``1 + |v|``), else ``|v|``."""
+        if self.kind == "q":
+            lo, hi = self.lower[i], self.upper[i]
+            return 0.5 * (hi - lo) if math.isfinite(lo) and math.isfinite(hi) else 1.0 + abs(v)
+        return abs(v) if v != 0 else 1.0
 
     def collocation_key(self) -> tuple:
         return (self.name,)
