@@ -175,7 +175,7 @@ def test_standard_and_simulate_commands(capsys, tmp_path):
             ["simulate", str(TASKS / "task_a.toml"), "--result", "missing.json"],
             ["missing.json", "does not exist"],
         ),
-        (["standard", str(TASKS / "task_a.toml"), "--T", "0"], ["--T", "positive"]),
+        (["standard", str(TASKS / "task_a.toml"), "--T", "0"], ["--T", "at least 1e-06 s"]),
         (["standard", str(TASKS / "task_a.toml"), "--law", "cubic"], ["--law", "cubic"]),
         (["standard", str(ROOT / "tests" / "data" / "task_other_elbow.toml")], ["another branch"]),
     ],
