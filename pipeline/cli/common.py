@@ -64,6 +64,24 @@ def add_task_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
 
+# (attribute, flag): what a fresh solve reads and a saved result fixes, refused beside one
+# (simulate --result, export RESULT); --dynamics is not among them: a saved program's torques
+# come from the task's dynamics
+FIXED_BY_A_RESULT = (
+    ("objective", "--objective"),
+    ("T", "--T"),
+    ("free_T", "--free-T"),
+    ("n_terms", "--n-terms"),
+    ("terms", "--terms"),
+    ("base", "--base"),
+    ("quadrature", "--quadrature"),
+    ("nodes", "--nodes"),
+    ("T_start", "--T-start"),
+    ("multistart", "--multistart"),
+    ("terms_seconds", "--terms-seconds"),
+)
+
+
 def add_ritz_flags(p: argparse.ArgumentParser) -> None:
     """How the Ritz expansion represents the motion (solve, simulate)."""
     from pipeline.ritz.expansion import FAMILIES

@@ -9,20 +9,6 @@ from pathlib import Path
 from pipeline.cli import common
 from pipeline.errors import InputError, NotConvergedError
 
-_PROGRAM_FLAGS = (  # (attribute, flag): what a fresh solve reads, and a saved result does not
-    ("objective", "--objective"),
-    ("dynamics", None),  # allowed: the torques of a saved program come from the task's dynamics
-    ("T", "--T"),
-    ("free_T", "--free-T"),
-    ("n_terms", "--n-terms"),
-    ("terms", "--terms"),
-    ("base", "--base"),
-    ("quadrature", "--quadrature"),
-    ("nodes", "--nodes"),
-    ("T_start", "--T-start"),
-    ("multistart", "--multistart"),
-)
-
 
 def register(sub: argparse._SubParsersAction) -> None:
     from pipeline.io.export import DEFAULT_RATE, DEFAULT_TOLERANCE, FORMATS
@@ -120,8 +106,8 @@ def run(args: argparse.Namespace) -> int:
     if _is_saved_result(source):
         if args.task is None:
             raise InputError(f"{source}: a saved result; --task TASK names the task it was solved for")
-        for attr, flag in _PROGRAM_FLAGS:
-            if flag is not None and getattr(args, attr, None) not in (None, False):
+        for attr, flag in common.FIXED_BY_A_RESULT:  # --dynamics still applies: its torques
+            if getattr(args, attr, None) not in (None, False):
                 raise InputError(f"{flag}: does not apply to a saved result (its program is fixed)")
         program, robot, meta, failure = _from_result(args, source, fmt)
     else:

@@ -58,29 +58,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-# flags of a fresh solve that a saved result does not read (--dynamics does: its torques)
-_NOT_WITH_RESULT = (
-    ("objective", "--objective"),
-    ("T", "--T"),
-    ("free_T", "--free-T"),
-    ("n_terms", "--n-terms"),
-    ("terms", "--terms"),
-    ("base", "--base"),
-    ("quadrature", "--quadrature"),
-    ("nodes", "--nodes"),
-    ("T_start", "--T-start"),
-    ("multistart", "--multistart"),
-    ("terms_seconds", "--terms-seconds"),
-)
-
-
 def run(args: argparse.Namespace) -> int:
     from pipeline.sim import actuators, judging, simulate, stepping
     from pipeline.tasks import bindings
 
     out_dir = common.check_out_dir("--out", args.out)
     if args.result:
-        for attr, flag in _NOT_WITH_RESULT:
+        for attr, flag in common.FIXED_BY_A_RESULT:
             if getattr(args, attr, None) not in (None, False):
                 raise InputError(
                     f"--result: replays a saved program; {flag} does not apply to it (its program is fixed)"
