@@ -3,7 +3,12 @@ finds the arm's configuration at each moved station on the task's own branch.
 
 A station is the end-effector pose (position, and the tool's orientation when the arm has more
 joints than the point has directions: a six-joint arm) at one of the task's configurations,
-by MuJoCo's forward kinematics. A placement ``(dx, dy, dz, dyaw)`` maps a pose ``(p, R)`` to::
+by MuJoCo's forward kinematics. An arm with more joints than the point's directions but fewer
+than the pose's (SO-101's five) cannot hold a moved station's orientation in general: its
+position is held, and the orientation as nearly as the remaining joints allow (least squares of
+the rotation error over the joint motions that keep the position: the task's rows are the
+position's and the ``n - 3`` rotation directions those motions turn the tool about most).
+A placement ``(dx, dy, dz, dyaw)`` maps a pose ``(p, R)`` to::
 
     p' = c + Rz(dyaw) (p - c) + (dx, dy, dz)        R' = Rz(dyaw) R
 
@@ -104,11 +109,15 @@ class Stations:
         kp = self.basis.shape[1]
         self.rot_basis = rotation_space(robot, list(self.nominal)) if n > kp else np.zeros((3, 0))
         self.pose_task = self.rot_basis.shape[1] > 0
-        self.dim = kp + self.rot_basis.shape[1]
-        self.square = self.dim == n  # otherwise redundant: least-norm steps, no branch to keep
+        # fewer joints than the pose's dimensions: the orientation is held as nearly as it can be
+        self.partial = kp + self.rot_basis.shape[1] > n
+        self.dim = min(kp + self.rot_basis.shape[1], n)
+        # otherwise redundant: least-norm steps, no branch to keep; a partial task's rotation rows
+        # follow the configuration (their signs are arbitrary), so it has no determinant to follow
+        self.square = self.dim == n and not self.partial
         # orientation rows weighed by a length, so that the condition number compares like with like
         reach = float(np.linalg.norm(self.poses[0][0] - self.base)) if self.pose_task else 1.0
-        self._scale = np.concatenate([np.ones(kp), np.full(self.rot_basis.shape[1], max(reach, 0.1))])
+        self._scale = np.concatenate([np.ones(kp), np.full(self.dim - kp, max(reach, 0.1))])
         self._nominal_det = tuple(self._condition(self._reduced(q)[2])[1] for q in self.nominal)
 
     # -- poses ---------------------------------------------------------------------------------
@@ -128,25 +137,42 @@ class Stations:
 
     # -- kinematics ----------------------------------------------------------------------------
 
-    def _reduced(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
-        """Position, orientation (pose tasks) and the task Jacobian at ``q``."""
+    def _rotation_rows(self, Jp: np.ndarray, Jw: np.ndarray) -> np.ndarray:
+        """The rotation directions the task holds (``(3, k)``): all the tool can turn about, or,
+        for a partial task, the ``n - kp`` that the joint motions keeping the position turn it
+        about most (the left singular vectors of ``Jw N``, ``N`` the position's null space)."""
+        if not self.partial:
+            return self.rot_basis
+        A = self.basis.T @ Jp
+        keep = self.dim - A.shape[0]
+        N = np.linalg.svd(A)[2][A.shape[0] :].T  # (n, n - kp): the motions that keep the position
+        U = np.linalg.svd(Jw @ N)[0][:, :keep]
+        return U
+
+    def _reduced(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray | None, np.ndarray, np.ndarray]:
+        """Position, orientation (pose tasks), the task Jacobian and the rotation rows at ``q``."""
         if not self.pose_task:
             p, J = self.kin.jacobian(q)
-            return p, None, self.basis.T @ J
+            return p, None, self.basis.T @ J, self.rot_basis
         p, Jp, Jw = self.kin.jacobians(q)
         R = self.kin.pose(q)[1]
-        return p, R, np.vstack([self.basis.T @ Jp, self.rot_basis.T @ Jw])
+        W = self._rotation_rows(Jp, Jw)
+        return p, R, np.vstack([self.basis.T @ Jp, W.T @ Jw]), W
 
     def _error(self, q: np.ndarray, target) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The task residual (target minus actual, in task coordinates), the full world-frame
-        error (position; then orientation for pose tasks) and the task Jacobian at ``q``."""
+        error (position; then orientation for pose tasks) and the task Jacobian at ``q``.
+
+        A partial task's residual vanishes where the position is the target's and the rotation
+        error is orthogonal to every rotation the position-keeping motions make: the orientation
+        nearest the target's (to first order); Newton's steps on it are Gauss-Newton's."""
         p_t, R_t = target
-        p, R, Jr = self._reduced(q)
+        p, R, Jr, W = self._reduced(q)
         full = p_t - p
         r = self.basis.T @ full
         if self.pose_task:
             w = _log(R_t @ R.T)
-            r = np.concatenate([r, self.rot_basis.T @ w])
+            r = np.concatenate([r, W.T @ w])
             full = np.concatenate([full, w])
         return r, full, Jr
 
@@ -178,7 +204,7 @@ class Stations:
         an axis its tool cannot turn about): its size in metres (radians times the reach)."""
         out = full[:3] - self.basis @ (self.basis.T @ full[:3])
         size = float(np.linalg.norm(out))
-        if self.pose_task:
+        if self.pose_task and not self.partial:  # a partial task's orientation is held as it can be
             w = full[3:]
             size = max(size, float(np.linalg.norm(w - self.rot_basis @ (self.rot_basis.T @ w))) * self._scale[-1])
         return size
@@ -189,7 +215,9 @@ class Stations:
 
         def fun(x):
             _r, full, _ = self._error(x, target)
-            return full[:3] if not self.pose_task else np.concatenate([full[:3], full[3:] * self._scale[-1]])
+            if not self.pose_task or self.partial:  # a partial task is out of reach by its position
+                return full[:3]
+            return np.concatenate([full[:3], full[3:] * self._scale[-1]])
 
         # Levenberg-Marquardt ("lm") needs at least as many residuals as joints: a redundant arm's
         # pose task has fewer, where the trust-region method works
@@ -218,7 +246,7 @@ class Stations:
                 f"station {name} leaves the poses the arm can reach at all (off its plane or turned about an axis "
                 f"the tool cannot turn about) by {off:.3g} m",
             )
-        cond, det = self._condition(self._reduced(q)[2])
+        cond, det = self._condition(Jr)
         s, h = 0.0, 1.0
         while s < 1.0:
             h = min(h, 1.0 - s)
@@ -292,8 +320,8 @@ class Stations:
         Rot, _ = self.transform(placement)
         _, Jp, Jw = self.kin.jacobians(self.nominal[station])
         v = Rot @ (Jp @ qd)
+        _, _, Jr, W = self._reduced(q_new)
         rows = [self.basis.T @ v]
         if self.pose_task:
-            rows.append(self.rot_basis.T @ (Rot @ (Jw @ qd)))
-        _, _, Jr = self._reduced(q_new)
+            rows.append(W.T @ (Rot @ (Jw @ qd)))
         return self._step(Jr, np.concatenate(rows))

@@ -143,10 +143,69 @@ def check_supported(robot: Robot) -> None:
         raise InputError(f"{where}: the model has {problems[0]}, which is not supported")
 
 
-def _gravcomp_force(m: mujoco.MjModel, b: int, gravity: np.ndarray) -> np.ndarray:
-    """The world force gravity compensation applies at body ``b``'s centre of mass (``gravcomp``
-    of its weight, upwards against gravity), as MuJoCo's passive force computes it."""
-    return -float(m.body_gravcomp[b]) * float(m.body_mass[b]) * gravity
+@dataclass(frozen=True)
+class _Mass:
+    """A rigid body's mass properties in its frame, with those of the static bodies it carries."""
+
+    mass: float
+    com: np.ndarray  # centre of mass
+    inertia: np.ndarray  # 3 x 3, about the centre of mass
+    lifted: float  # the weight's share gravity compensation carries (sum of gravcomp * mass)
+    lifted_at: np.ndarray  # where that share acts (the centre of mass of a uniform gravcomp)
+
+
+def _lumped_bodies(m: mujoco.MjModel) -> tuple[dict[int, int], dict[int, _Mass]]:
+    """Static bodies merged into the moving body that carries them.
+
+    A body without joints whose whole subtree has none (a frozen hand, a sensor flange, a
+    URDF's fixed tool frame) moves rigidly with its nearest ancestor that has a joint: its mass,
+    inertia and gravity compensation join that ancestor's, so the recursion computes one body
+    where the model has several (TIAGo's frozen hand is 12 bodies on its wrist). Bodies on the
+    world itself, or with moving bodies below them, stay as they are. Returns the merged bodies'
+    hosts and every kept body's mass properties (merged or its own).
+    """
+    free = [int(m.body_jntnum[b]) == 0 for b in range(m.nbody)]
+    for b in range(m.nbody - 1, 0, -1):  # children have larger ids than their parents
+        if not free[b]:
+            free[int(m.body_parentid[b])] = False
+    host: dict[int, int] = {}
+    rel: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # a merged body's frame in its host's
+    for b in range(1, m.nbody):
+        parent = int(m.body_parentid[b])
+        h = host.get(parent, parent)
+        if not free[b] or h == 0:
+            continue  # moving, with moving bodies below, or on the world itself
+        R_p, p_p = rel.get(parent, (np.eye(3), np.zeros(3)))
+        host[b], rel[b] = h, (R_p @ _quat_mat(m.body_quat[b]), p_p + R_p @ np.asarray(m.body_pos[b]))
+    masses: dict[int, _Mass] = {}
+    for b in range(1, m.nbody):
+        if b in host:
+            continue
+        members = [(b, np.eye(3), np.zeros(3))] + [(s, *rel[s]) for s in host if host[s] == b]
+        parts = []
+        for s, R, p in members:
+            Ri = R @ _quat_mat(m.body_iquat[s])
+            parts.append(
+                (
+                    float(m.body_mass[s]),
+                    p + R @ np.asarray(m.body_ipos[s]),
+                    Ri @ np.diag(m.body_inertia[s]) @ Ri.T,
+                    float(m.body_gravcomp[s]),
+                )
+            )
+        if len(parts) == 1:  # the body's own numbers, exactly as the model has them
+            mass, com, inertia, g = parts[0]
+            masses[b] = _Mass(mass, com, inertia, g * mass, com)
+            continue
+        mass = sum(x[0] for x in parts)
+        com = sum(x[0] * x[1] for x in parts) / mass if mass > 0 else parts[0][1]
+        inertia = sum(
+            I + mi * (np.dot(c - com, c - com) * np.eye(3) - np.outer(c - com, c - com)) for mi, c, I, _ in parts
+        )
+        lifted = sum(g * mi for mi, _, _, g in parts)
+        lifted_at = sum(g * mi * c for mi, c, _, g in parts) / lifted if lifted > 0 else com
+        masses[b] = _Mass(mass, com, inertia, lifted, lifted_at)
+    return host, masses
 
 
 def _quat_mat(quat: np.ndarray) -> np.ndarray:
@@ -189,7 +248,9 @@ def build_arm_functions(robot: Robot) -> ArmFunctions:
     motion = {0: (zero, zero, zero, ca.SX(ca.DM(-gravity)))}
     pose = {0: (ca.SX.eye(3), zero)}
     steps: dict[int, list[tuple]] = {}
-    for b in range(1, m.nbody):
+    merged, masses = _lumped_bodies(m)
+    bodies = [b for b in range(1, m.nbody) if b not in merged]  # parents before children
+    for b in bodies:
         parent = int(m.body_parentid[b])
         R0 = ca.DM(_quat_mat(m.body_quat[b]))
         offset = ca.DM(m.body_pos[b])
@@ -233,29 +294,38 @@ def build_arm_functions(robot: Robot) -> ArmFunctions:
     force = {0: zero}
     moment = {0: zero}
     energy = ca.SX(0.0)
-    for b in range(1, m.nbody):
+    for b in bodies:
         w, dw, v, a = motion[b]
-        mass = float(m.body_mass[b])
-        Ri = _quat_mat(m.body_iquat[b])
-        inertia = ca.DM(Ri @ np.diag(m.body_inertia[b]) @ Ri.T)  # about the centre of mass
-        c = ca.DM(m.body_ipos[b])
+        props = masses[b]
+        mass = props.mass
+        inertia = ca.DM(props.inertia)  # about the centre of mass
+        c = ca.DM(props.com)
         f = mass * (a + ca.cross(dw, c) + ca.cross(w, ca.cross(w, c)))
-        if m.body_gravcomp[b] and gravity.any():
-            # the compensating force acts at the centre of mass, in world axes: less for the
-            # joints to carry (the body's frame turns with the joints, hence pose[b][0]^T)
-            f = f - pose[b][0].T @ ca.DM(_gravcomp_force(m, b, gravity))
-        force[b] = f
+        apart = props.lifted and not np.array_equal(props.lifted_at, props.com)
+        lift = ca.SX.zeros(3)
+        if props.lifted and gravity.any():
+            # the compensating force (MuJoCo's passive force at each centre of mass, world axes):
+            # less for the joints to carry (the body's frame turns with the joints, hence pose^T)
+            lift = pose[b][0].T @ ca.DM(-props.lifted * gravity)
+            if not apart:
+                f = f - lift
+        force[b] = f - lift if apart else f
         moment[b] = inertia @ dw + ca.cross(w, inertia @ w) + ca.cross(c, f)
+        if apart:  # merged bodies compensated unevenly: the lift acts at its own point
+            moment[b] = moment[b] - ca.cross(ca.DM(props.lifted_at), lift)
         v_c = v + ca.cross(w, c)
         com_world = pose[b][1] + pose[b][0] @ c
         energy = energy + 0.5 * mass * ca.dot(v_c, v_c) + 0.5 * ca.dot(w, inertia @ w)
-        weight = mass * (1.0 - float(m.body_gravcomp[b]))  # what gravity compensation leaves to carry
-        energy = energy - weight * ca.dot(ca.DM(gravity), com_world)
+        # what gravity compensation leaves to carry
+        energy = energy - mass * ca.dot(ca.DM(gravity), com_world)
+        if props.lifted:
+            lifted_world = com_world if not apart else pose[b][1] + pose[b][0] @ ca.DM(props.lifted_at)
+            energy = energy + props.lifted * ca.dot(ca.DM(gravity), lifted_world)
 
     # Backward pass: a body's subtree load, carried back through its joints (the torque of each
     # is the load's component about or along its axis) and offset into the parent's frame.
     tau = [ca.SX(0.0)] * n
-    for b in range(m.nbody - 1, 0, -1):  # children have larger ids than their parents
+    for b in reversed(bodies):  # children have larger ids than their parents
         f, nO = force[b], moment[b]
         for step in reversed(steps[b]):
             if step[0] == "hinge":

@@ -112,10 +112,15 @@ class LinePath:
             self.rot_basis = rotation_space(robot, [self.q0, self.qT])
             kr = self.rot_basis.shape[1]
             if n != kp + kr:
+                why = (
+                    "does not determine the joint motion (a redundant arm)"
+                    if n > kp + kr
+                    else "is not a motion it can make (fewer joints than the pose's dimensions)"
+                )
                 self._refuse(
                     f"the arm has {n} joints but its end-effector pose moves in {kp} + {kr} dimensions "
-                    "(position + orientation), so the straight line with the interpolated orientation "
-                    'does not determine the joint motion (a redundant arm); use law = "quintic-joint"'
+                    f"(position + orientation), so the straight line with the interpolated orientation {why}; "
+                    'use law = "quintic-joint"'
                 )
             if bias is not None:
                 self._refuse("custom Jdot qd terms describe the point only; a pose task needs MuJoCo's")

@@ -63,7 +63,7 @@ class TermSettings:
     """What an objective's term may depend on beside the motion: Newton steps of the Gauss-Newton
     kind where the objective is a sum of squares, and the drives' model."""
 
-    gauss_newton: bool = False
+    gauss_newton: bool | str = False  # True, False or "hybrid" (Integral)
     drives: Any = None
 
 

@@ -16,11 +16,19 @@ if TYPE_CHECKING:
     from pipeline.problem.spec import ProgramSpec
 
 
-def gauss_newton(spec: ProgramSpec) -> bool:
-    """Objective 1's Newton matrix: Gauss-Newton when asked, or (``hessian = "auto"``) when nothing
-    else shapes the problem (fixed T); with free T the barrier stages change the problem each
-    time, where exact Newton steps are far faster."""
-    return spec.hessian == "gauss-newton" or (spec.hessian == "auto" and not spec.free_T)
+def gauss_newton(spec: ProgramSpec) -> bool | str:
+    """Objective 1's Newton matrix: Gauss-Newton when asked (True); exact when asked or with free
+    T (False), where the barrier stages change the problem each time and exact Newton steps are
+    far faster; else (``hessian = "auto"`` at fixed T) ``"hybrid"``: exact where that Hessian is
+    positive definite, Gauss-Newton's where not, as the compiled stage
+    (:func:`pipeline.solvers.engine.compiled_hessian_mode`), so that both engines take the same
+    steps (Gauss-Newton's alone converge linearly: TALOS's arm took 200 steps for a stage the
+    hybrid's took 147 for, and its retry fell into a worse minimum)."""
+    if spec.hessian == "gauss-newton":
+        return True
+    if spec.hessian == "exact" or spec.free_T:
+        return False
+    return "hybrid"
 
 
 def objective_of(spec: ProgramSpec) -> Term:

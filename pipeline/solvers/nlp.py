@@ -255,9 +255,9 @@ class MotionNLP:
             ev.dh = np.zeros((0, self.n))
         if order >= 2:
 
-            def hess(sigma: float, mu_g: np.ndarray, mu_h: np.ndarray) -> np.ndarray:
+            def split(sigma: float, mu_g: np.ndarray, mu_h: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
                 H = np.zeros((self.n, self.n))
-                lam = mu_z = None
+                lam = mu_z = own = None
                 for p, rows in zip(parts, self.row_slices, strict=True):
                     if p.curvature is None:
                         continue
@@ -266,13 +266,25 @@ class MotionNLP:
                         H += cv.H
                     if cv.lam is not None:
                         lam = cv.lam if lam is None else lam + cv.lam
+                    if cv.lam_objective is not None:
+                        own = cv.lam_objective if own is None else own + cv.lam_objective
                     if cv.mu_z is not None:
                         mu_z = cv.mu_z if mu_z is None else mu_z + cv.mu_z
                     if cv.mu_jerk is not None:
                         H[: self.nv, : self.nv] += self._jerk_second(c, basis, cv.mu_jerk)
                 if lam is not None or mu_z is not None:
                     H[: self.nv, : self.nv] += self._tau_hess(motion, D, basis, c, lam, mu_z)
-                return H
+                extra = None
+                if own is not None:  # the sum of squares' own curvature, apart (hybrid steps)
+                    extra = np.zeros((self.n, self.n))
+                    extra[: self.nv, : self.nv] = self._tau_hess(motion, D, basis, c, own, None)
+                return H, extra
+
+            def hess(sigma: float, mu_g: np.ndarray, mu_h: np.ndarray) -> np.ndarray:
+                H, extra = split(sigma, mu_g, mu_h)
+                return H if extra is None else H + extra
 
             ev.hess = hess
+            if any(getattr(t, "gauss_newton", False) == "hybrid" for t in self.terms):
+                ev.hess_split = split
         return ev

@@ -66,6 +66,9 @@ class Evaluation:
     dg: np.ndarray | None = None  # (m, n)
     dh: np.ndarray | None = None  # (p, n)
     hess: HessFn | None = None  # (sigma, mu_g, mu_h) -> sigma H_f + sum mu_g H_g + sum mu_h H_h
+    # a hybrid Newton matrix: (sigma, mu_g, mu_h) -> (hess's matrix, what the exact Hessian adds
+    # to it, or None): the sum is taken where positive definite, hess's alone where not
+    hess_split: Callable[[float, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray | None]] | None = None
 
 
 class NLP(Protocol):
@@ -213,10 +216,17 @@ def _minimise_penalty(
             first += ev.dg.T @ ((r / g**2)[:, None] * ev.dg)
         if h.size:
             first += (2.0 / r) * (ev.dh.T @ ev.dh)
-        H = ev.hess(1.0, m_g, (2.0 / r) * h) + first
+        exact = None
+        if ev.hess_split is not None:  # the exact Hessian where positive definite (hybrid)
+            H, extra = ev.hess_split(1.0, m_g, (2.0 / r) * h)
+            H = H + first
+            if extra is not None and _finite(extra):
+                exact = _cholesky_solve(H + extra, grad)
+        else:
+            H = ev.hess(1.0, m_g, (2.0 / r) * h) + first
         if not _finite(H, grad):
             return x, ev, it - 1, Status.NOT_FINITE
-        d = _newton_direction(H, grad, shift)
+        d = exact if exact is not None else _newton_direction(H, grad, shift)
         slope = float(grad @ d)
         if slope >= 0:  # numerical: the modified Hessian gave no descent; use steepest descent
             d = -grad

@@ -61,6 +61,7 @@ LIBS = ("-lm",)
 
 COMPILE_TIMEOUT = 120.0  # seconds a build may take; $PIPELINE_CC_TIMEOUT overrides it
 COMPILE_TIMEOUT_ENV = "PIPELINE_CC_TIMEOUT"
+TIMEOUT_MARGIN = 3.0  # a large build's timeout over its estimate
 STALE_SECONDS = 3600.0  # a build folder this old is a killed run's, whatever its process id says
 
 CHECKSUM_SUFFIX = ".sha256"  # NAME.so.sha256 beside each cached library: its SHA-256, hex
@@ -90,13 +91,18 @@ def failure_path(lib_path: Path) -> Path:
     return lib_path.with_name(lib_path.name + FAILED_SUFFIX)
 
 
-def compile_timeout() -> float:
-    """Seconds a build may take: ``$PIPELINE_CC_TIMEOUT``, else :data:`COMPILE_TIMEOUT`."""
+def compile_timeout(recipe: Recipe | None = None) -> float:
+    """Seconds a build may take: ``$PIPELINE_CC_TIMEOUT``, else :data:`COMPILE_TIMEOUT` or, for
+    a large ``recipe``, :data:`TIMEOUT_MARGIN` times its estimate (:func:`compile_seconds`): a
+    loaded machine compiles several times slower than the estimate's, and a build cut short
+    leaves nothing (CI's 2 cores, two compiles at once, ran a 107 s estimate past 120 s)."""
     value = os.environ.get(COMPILE_TIMEOUT_ENV)
     try:
-        return float(value) if value else COMPILE_TIMEOUT
+        if value:
+            return float(value)
     except ValueError:
-        return COMPILE_TIMEOUT
+        pass
+    return max(COMPILE_TIMEOUT, TIMEOUT_MARGIN * compile_seconds(recipe)) if recipe is not None else COMPILE_TIMEOUT
 
 
 def compiler() -> str | None:
@@ -362,7 +368,7 @@ def _compile_library(cc: str, recipe: Recipe, lib_path: Path) -> None:
                 "lib.so",
                 *LIBS,
             ]
-            _run_compiler(cmd, d, compile_timeout())
+            _run_compiler(cmd, d, compile_timeout(recipe))
             out = Path(d, "lib.so")
             with open(out, "rb+") as f:
                 os.fsync(f.fileno())
@@ -522,7 +528,7 @@ def build(recipe: Recipe, what: str, fallback: str, notice: str | None = None) -
     earlier = _remembered_failure(lib_path)
     retry = None
     if earlier is not None:
-        limit, now = _remembered_timeout(lib_path), compile_timeout()
+        limit, now = _remembered_timeout(lib_path), compile_timeout(recipe)
         if limit is not None and now > limit:  # the compiler is given more time than it ran out of
             retry = f"the earlier build ran out of its {limit:g} s; {COMPILE_TIMEOUT_ENV} gives {now:g} s"
         else:

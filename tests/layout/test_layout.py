@@ -191,6 +191,43 @@ def test_inverse_kinematics_of_a_six_joint_arm_keeps_the_tool_orientation():
         assert np.allclose(p, p_t, atol=1e-10) and np.allclose(R, R_t, atol=1e-10)
 
 
+def test_a_five_joint_arm_holds_the_moved_position_and_the_nearest_orientation():
+    """The PUMA with joint 6 frozen (five joints for a six-dimensional pose, as SO-101's): a moved
+    station's position is held exactly and its orientation as nearly as the arm allows, the
+    least rotation error among the configurations at that position (SciPy's SLSQP from the
+    nominal configuration, the independent reference). Before, the six-row task had no solution
+    off the nominal placement and every placement came out ``singular``."""
+    from scipy.optimize import minimize
+
+    from pipeline.layout.stations import Stations, _log
+    from pipeline.model.robot import load_robot
+
+    robot = load_robot(ROOT / "models" / "puma560.xml", joints=[f"joint{i}" for i in range(1, 6)])
+    q0, qT = np.radians([-45.0, 30.0, -110.0, -20.0, 45.0]), np.radians([30.0, 90.0, -170.0, 40.0, 70.0])
+    st = Stations(robot, q0, qT)
+    assert st.pose_task and st.partial and st.dim == 5 and not st.square
+    placement = np.array([-0.04, 0.03, 0.05, 8.0])
+    for k in (0, 1):
+        r = st.solve(k, st.nominal[k], np.zeros(4), placement)
+        assert r.outcome == "ok", r.note
+        p_t, R_t = st.target(k, placement)
+        assert np.allclose(st.kin.pose(r.q)[0], p_t, atol=1e-10)
+
+        def rotation_error(q, R_t=R_t):
+            return float(np.sum(_log(R_t @ st.kin.pose(q)[1].T) ** 2))
+
+        best = minimize(
+            rotation_error,
+            st.nominal[k],
+            method="SLSQP",
+            constraints={"type": "eq", "fun": lambda q, p_t=p_t: st.kin.pose(q)[0] - p_t},
+            options={"ftol": 1e-14, "maxiter": 500},
+        )
+        assert best.success and np.allclose(st.kin.pose(best.x)[0], p_t, atol=1e-8)
+        assert rotation_error(r.q) > 1e-6  # the moved orientation is not reachable exactly
+        assert math.sqrt(rotation_error(r.q)) == pytest.approx(math.sqrt(best.fun), rel=1e-4)
+
+
 # ---------------------------------------------------------------------------------------------
 # A study against plain solves
 # ---------------------------------------------------------------------------------------------

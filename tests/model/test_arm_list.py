@@ -47,6 +47,7 @@ pytestmark = pytest.mark.slow
 ERD = "package://example-robot-data/robots"
 PROGRAM = '[program]\nT = {T}\nn_terms = 6\nobjective = "effort"\n'
 REDUNDANT = "does not determine the joint motion (a redundant arm)"
+DEFICIENT = "is not a motion it can make (fewer joints than the pose's dimensions)"
 MESH = 16  # collocation points: 30 took 92 s of the file's run time, 16 takes 33 s (IPOPT, exact Hessians)
 
 
@@ -105,9 +106,9 @@ qT = [40.0, 30.0, -40.0, 60.0, -50.0, -20.0]
     ),
     Arm(
         "tiago_arm",
-        # tiago_no_hand.urdf: the same arm, base (its antennas) and friction as tiago.urdf, whose
-        # frozen hand triples the kernels' code (test_tiago_s_frozen_hand_... below)
-        f"""model = "{ERD}/tiago_description/robots/tiago_no_hand.urdf"
+        # tiago.urdf as shipped: its hand's 40 frozen joints a rigid load on the wrist
+        # (test_tiago_s_frozen_hand_... below)
+        f"""model = "{ERD}/tiago_description/robots/tiago.urdf"
 joints = ["arm_1_joint", "arm_2_joint", "arm_3_joint", "arm_4_joint", "arm_5_joint", "arm_6_joint", "arm_7_joint"]
 [boundary]
 q0 = [60.0, -30.0, -60.0, 60.0, 20.0, -30.0, 20.0]
@@ -148,7 +149,7 @@ q0 = [-30.0, -20.0, 30.0, 20.0, 0.0]
 qT = [30.0, 20.0, -10.0, -20.0, 30.0]
 """,
         "body 'gripper_link' (found by its name)",
-        REDUNDANT,  # 5 joints for a 6-dimensional pose: see the report (the refusal calls it redundant)
+        DEFICIENT,  # 5 joints for a 6-dimensional pose
         layout=("--z", "-0.01", "0.01", "2"),  # up and down: a 5-joint arm keeps its tool's orientation
     ),
     Arm(
@@ -489,8 +490,6 @@ def test_the_joint_trajectory_export_starts_and_ends_at_rest_within_its_toleranc
 LAYOUT_KNOWN = {
     "tiago_arm": "the placement at dx = -1 cm, warm-started from its neighbour, ends quadrature_not_settled "
     "with a 36-node rule; a cold solve of the same stations converges (229 nodes): retry cold",
-    "so101": "every placement singular at condition numbers 6 to 10: a 5-joint arm gets the 6-dimensional "
-    "pose task (layout/stations.py), whose continuation cannot advance",
 }
 
 
@@ -544,19 +543,12 @@ def test_the_acrobot_is_refused_by_solve_in_one_line(tmp_path):
     assert "underactuated" in lines[0]
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="the symbolic RNEA keeps every frozen body; lumping static bodies into their moving "
-    "ancestor (model/rnea.py build_arm_functions) is not done yet",
-)
 def test_tiago_s_frozen_hand_costs_its_kernels_no_more_than_a_rigid_load():
     """tiago.urdf as shipped, its arm optimised and everything else frozen: the hand's 40 frozen
-    bodies are one rigid load on the wrist, yet today each is its own body in the symbolic RNEA,
-    which triples the torque function (4871 instructions against 1587 without the hand) and makes
-    the generated C 4.4 MB (0.84 MB): the first compile, estimated at 8 minutes, exceeds the
-    compiler's 120 s, and the solve falls back to CasADi's virtual machine (more than 10 minutes
-    for this list's 1.5 s task). Within 1.25 times the hand-less arm's is what lumping the static
-    bodies into their moving ancestor gives."""
+    bodies are one rigid load on the wrist (model/rnea.py merges static bodies into the moving
+    one that carries them). Before, each was its own body in the symbolic RNEA: 4871 instructions
+    against 1587 without the hand, 4.4 MB of generated C whose first compile exceeded the
+    compiler's 120 s, and a solve in CasADi's virtual machine. Measured now: 1384 and 1382."""
     from pipeline.model.rnea import inverse_dynamics
     from pipeline.model.robot import load_robot
     from pipeline.util.packages import resolve_package

@@ -97,3 +97,63 @@ def test_compiled_kernels_equal_the_numpy_reference(name, request):
         assert np.max(np.abs(D - D_ref)) < 1e-8
         S = k.curvature(q, qd, qdd, lam)
         assert np.max(np.abs(S - S_ref)) < 1e-6 * np.max(np.abs(S_ref))  # the reference differences
+
+
+LUMPED = """<mujoco model="lumped">
+  <option><flag contact="disable"/></option>
+  <worldbody>
+    <body name="pedestal" pos="0 0 0.1">
+      <inertial pos="0 0 0.05" mass="3" diaginertia="0.01 0.01 0.01"/>
+      <body name="upper" pos="0 0 0.1">
+        <joint name="j1" axis="0 0 1"/>
+        <inertial pos="0.1 0 0" mass="2" diaginertia="0.01 0.02 0.02"/>
+        <body name="flange" pos="0.3 0 0" euler="0.3 0.2 0.1" gravcomp="0.5">
+          <inertial pos="0.02 0.01 0" quat="0.9 0.1 0.3 0.2" mass="0.4" diaginertia="0.001 0.002 0.0025"/>
+          <body name="forearm" pos="0.05 0 0">
+            <joint name="j2" axis="0 1 0"/>
+            <inertial pos="0.15 0 0" mass="1" diaginertia="0.005 0.01 0.01"/>
+            <body name="sensor" pos="0.3 0 0" euler="0 0.5 0">
+              <inertial pos="0 0 0.02" mass="0.3" diaginertia="0.0004 0.0004 0.0002"/>
+              <body name="tool" pos="0 0 0.05" quat="0.8 0 0.6 0" gravcomp="1">
+                <inertial pos="0.03 0 0.01" mass="0.5" diaginertia="0.001 0.003 0.003"/>
+              </body>
+            </body>
+          </body>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+
+
+def test_static_bodies_merged_into_their_carrier_keep_mj_inverse_and_the_energy(tmp_path: Path):
+    """A sensor and a tool welded to the last link (the tool gravity-compensated, the sensor
+    not), a compensated flange with a moving body below it, a pedestal on the world: merging
+    the static bodies into the moving one that carries them (model/rnea.py) changes neither the
+    torques (MuJoCo's mj_inverse) nor the energy (0.5 qd'M qd and each body's uncompensated
+    weight at its centre of mass, from MuJoCo's own kinematics)."""
+    import mujoco
+
+    from pipeline.model import rnea
+
+    path = tmp_path / "lumped.xml"
+    path.write_text(LUMPED)
+    robot = load_robot(path)
+    m = robot.model
+    merged, masses = rnea._lumped_bodies(m)
+    name = {b: mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, b) for b in range(m.nbody)}
+    assert {name[b]: name[h] for b, h in merged.items()} == {"sensor": "forearm", "tool": "forearm"}
+    assert masses[list(name.values()).index("forearm")].mass == pytest.approx(1.8)
+    f = rnea.build_arm_functions(robot)
+    d = mujoco.MjData(m)
+    for q, qd, qdd in zip(*(x.T for x in random_states(m.nv, 20, seed=3)), strict=True):
+        d.qpos[:], d.qvel[:], d.qacc[:] = q, qd, qdd
+        mujoco.mj_inverse(m, d)
+        assert np.asarray(f.inverse_dynamics(q, qd, qdd)).ravel() == pytest.approx(d.qfrc_inverse, abs=1e-10)
+        mujoco.mj_forward(m, d)
+        M = np.zeros((m.nv, m.nv))
+        mujoco.mj_fullM(m, d, M)
+        weight = m.body_mass * (1.0 - m.body_gravcomp)
+        potential = -float(np.sum(weight * (d.xipos @ m.opt.gravity)))
+        assert float(f.energy(q, qd)) == pytest.approx(0.5 * qd @ M @ qd + potential, abs=1e-10)

@@ -56,6 +56,9 @@ class Curvature:
     lam: np.ndarray | None = None
     mu_z: np.ndarray | None = None
     mu_jerk: np.ndarray | None = None  # (n, N): weights of the jerks' second derivatives
+    # (n, N): a sum of squares' own torque curvature, which a hybrid Newton step takes where the
+    # Hessian with it is positive definite and leaves out (Gauss-Newton's) where not
+    lam_objective: np.ndarray | None = None
 
 
 CurvatureFn = Callable[[float, np.ndarray], Curvature]  # (sigma, mu of the term's rows) -> Curvature

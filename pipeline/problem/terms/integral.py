@@ -159,7 +159,10 @@ class Integral(Term):
     """``f = T sum_k W_k sum_i phi_ik`` over the quadrature nodes: an integral objective.
 
     ``gauss_newton``: the Hessian leaves out the torques' own curvature (for a sum of squares,
-    Gauss-Newton steps: no second derivatives of the torques, a few more but cheaper iterations).
+    Gauss-Newton steps: no second derivatives of the torques, a few more but cheaper iterations);
+    ``"hybrid"``: it offers that curvature apart (:attr:`Curvature.lam_objective`), for a Newton
+    step that takes it where the Hessian with it is positive definite, as the compiled stage's
+    ``exact = 2`` does.
     ``kernel``: the compiled stage's kernel of this integrand, if it has one.
     """
 
@@ -167,7 +170,7 @@ class Integral(Term):
     integral = True
     rule_check = "double"
 
-    def __init__(self, name: str, integrand: Integrand, gauss_newton: bool = False, kernel: str | None = None):
+    def __init__(self, name: str, integrand: Integrand, gauss_newton: bool | str = False, kernel: str | None = None):
         self.name = name
         self.integrand = integrand
         self.gauss_newton = gauss_newton
@@ -208,8 +211,10 @@ class Integral(Term):
             if iT is not None:
                 H[iT, : motion.nv] += sigma * dS
                 H[: motion.nv, iT] += sigma * dS
-            lam = None
-            if 0 in loc.d1 and not self.gauss_newton:
+            lam = own = None
+            if 0 in loc.d1 and self.gauss_newton == "hybrid":
+                own = sigma * T * w * loc.d1[0]
+            elif 0 in loc.d1 and not self.gauss_newton:
                 lam = sigma * T * w * loc.d1[0]
             mu_z = None
             if any(a > 0 for a in loc.d1):
@@ -217,7 +222,7 @@ class Integral(Term):
                 for a, d in loc.d1.items():
                     if a > 0:
                         mu_z[a - 1] = sigma * T * w * d
-            return Curvature(H=H, lam=lam, mu_z=mu_z)
+            return Curvature(H=H, lam=lam, mu_z=mu_z, lam_objective=own)
 
         part.curvature = curvature
         return part
@@ -257,7 +262,7 @@ class Energy(Integral):
         return CollocationPart(objective=J)
 
 
-def effort(gauss_newton: bool = False) -> Integral:
+def effort(gauss_newton: bool | str = False) -> Integral:
     """Objective 1 (Eq. 3): ``int sum_i tau_i^2 dt``."""
     return Integral("effort", SquaredTorque(), gauss_newton=gauss_newton, kernel="effort")
 
