@@ -485,22 +485,15 @@ def test_the_joint_trajectory_export_starts_and_ends_at_rest_within_its_toleranc
         assert end["velocities"] == [0.0] * len(q0) and end["accelerations"] == [0.0] * len(q0)
 
 
-# Known failures, strict (a fix makes the test pass and its xfail fail): what they are and where
-# the fix lies, measured when the list was written
-LAYOUT_KNOWN = {
-    "tiago_arm": "the placement at dx = -1 cm, warm-started from its neighbour, ends quadrature_not_settled "
-    "with a 36-node rule; a cold solve of the same stations converges (229 nodes): retry cold",
-}
-
-
-def test_a_small_layout_study_reaches_every_placement(arm, request):
-    """The FR3's placement that converged with joint 4 at a use of 1.00011 (the exchange measured a
-    position's excess against |bound|, the usage against the range's half-span) is fixed: both
-    use the half-span now (pipeline/problem/terms/limits.py)."""
+def test_a_small_layout_study_reaches_every_placement(arm):
+    """Every arm's two placements converge within its limits. Fixed on the way: the FR3's placement
+    that converged with joint 4 at a use of 1.00011 (the exchange measured a position's excess
+    against |bound|, the usage against the range's half-span; both use the half-span now,
+    pipeline/problem/terms/limits.py); SO-101's, every one singular (a five-joint arm got the
+    six-row pose task; it holds the position and the nearest orientation now,
+    pipeline/layout/stations.py)."""
     import pyarrow.parquet as pq
 
-    if arm.arm.id in LAYOUT_KNOWN:
-        request.applymarker(pytest.mark.xfail(strict=True, reason=LAYOUT_KNOWN[arm.arm.id]))
     run = arm.run("layout")
     _succeeded(run)
     out = run.json
@@ -563,8 +556,9 @@ def test_tiago_s_frozen_hand_costs_its_kernels_no_more_than_a_rigid_load():
 
 def test_a_layout_of_a_redundant_arm_whose_station_is_singular_is_a_row_not_a_crash(tmp_path):
     """TIAGo's arm with its wrist straight at the first station (arm_5, arm_6 and arm_7 at 0:
-    joints 5 and 7 aligned): the inverse kinematics stalls there, and a layout's failed placement
-    is a row of its table (README), here ``singular``, never an exception."""
+    joints 5 and 7 aligned): a layout's placement there is a row of its table (README), never an
+    exception: solved (the redundant arm's least-norm steps may pass the aligned wrist; CI's
+    machine did), or a stall classified with its note (here: ``singular``)."""
     import pyarrow.parquet as pq
 
     task = tmp_path / "tiago.toml"
@@ -592,4 +586,9 @@ def test_a_layout_of_a_redundant_arm_whose_station_is_singular_is_a_row_not_a_cr
     )
     assert run.code == 0, run.describe()
     (row,) = pq.read_table(out / "layout.parquet").to_pylist()
-    assert row["outcome"] in ("singular", "unreachable") and row["note"], row  # the stall, classified
+    assert row["outcome"] in ("ok", "singular", "unreachable"), row
+    if row["outcome"] == "ok":
+        assert row["feasible"] and row["status"] == "converged", row
+    else:
+        said = "condition number" if row["outcome"] == "singular" else "out of reach"
+        assert row["note"].startswith("station q0") and said in row["note"], row  # the stall, classified

@@ -80,3 +80,14 @@ def test_both_engines_reach_one_motion(solved, name):
     t = np.linspace(0.0, 1.0, 101)
     a, b = py.positions(t * py.T), c.positions(t * c.T)
     assert np.max(np.abs(a - b)) <= 1e-5 * (1.0 + np.max(np.abs(a)))
+
+
+@pytest.mark.parametrize("name", list(PROBLEMS))
+def test_both_engines_take_the_same_newton_steps(solved, name):
+    """One algorithm in two languages: the same Newton matrix (at fixed T the exact Hessian where
+    positive definite, Gauss-Newton's where not) and the same stages. Before the NumPy engine took
+    Gauss-Newton's alone there: 9 steps against 5 on the thesis's appendix, 174 against 160
+    within torque limits, and on TALOS's arm 200 without converging a stage the compiled engine
+    converged in 147, whose retry then fell into a worse minimum."""
+    py, c = (solved[name][e].iterations for e in ENGINES)
+    assert abs(py - c) <= 0.02 * max(py, c) + 1, (py, c)
