@@ -56,6 +56,7 @@ def result_record(exp, result) -> dict:
         "joints": list(exp.robot.joint_names),
         "notes": list(exp.robot.notes),
         "end_effector": exp.robot.end_effector.describe() if exp.robot.end_effector else None,
+        "payload": exp.task.payload.to_dict() if exp.task.payload is not None else None,
         **result.to_dict(),
         "limits": limits,
         **({"unlimited": list(common.unlimited_joints(exp))} if exp.spec.objective == "time" else {}),

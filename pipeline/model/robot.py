@@ -32,6 +32,7 @@ from dm_control import mujoco as dm_mujoco
 
 from pipeline.errors import InputError, quote
 from pipeline.model.freezing import freeze
+from pipeline.model.payload import PAYLOAD_BODY, Payload, attach
 
 JOINT_KINDS = {int(mujoco.mjtJoint.mjJNT_HINGE): "hinge", int(mujoco.mjtJoint.mjJNT_SLIDE): "slide"}
 
@@ -324,6 +325,7 @@ def load_robot(
     frozen_in_degrees: bool = False,
     where: str | None = None,
     armature: dict[str, float] | None = None,
+    payload: Payload | None = None,
 ) -> Robot:
     """Compile a model file (MJCF or URDF) into a :class:`Robot`; refuse what the pipeline cannot model.
 
@@ -337,6 +339,8 @@ def load_robot(
 
     ``where`` starts the messages about ``joints`` and ``frozen`` (default: the model file).
     ``armature`` sets joints' armature (kg m^2: a drive's rotor inertia reflected through its gear).
+    ``payload`` is added as a body fixed at the end effector (:mod:`pipeline.model.payload`); the
+    end effector stays the point it was without it.
 
     Raises:
         InputError: the file is missing or does not compile, names a joint it does not have, has a
@@ -395,6 +399,17 @@ def load_robot(
             joint.armature = value
     if armature:
         model = _compile(spec, where)
+    carried = None
+    if payload is not None:
+        carried = find_end_effector(model, end_effector, end_effector_offset, asked)
+        if carried is None:
+            raise InputError(f"{asked}: [payload] needs an end effector to carry it; name one with end_effector")
+        body_name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, carried.body) or "world"
+        if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, PAYLOAD_BODY) >= 0:
+            raise InputError(f"{asked}: [payload]: the model already has a body named {PAYLOAD_BODY!r}")
+        notes.append(attach(spec, body_name, carried.point, carried.quat, payload))
+        model = _compile(spec, where)
+        carried = dataclasses.replace(carried, body=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, body_name))
     if model.nu == 0 and model.njnt:
         _add_motors(spec, _joint_names(model))
         notes.append("the model has no actuators: one motor per joint added (gear 1, no limits)")
@@ -418,6 +433,14 @@ def load_robot(
     robot = robot_from_model(path, model, notes=notes)
     robot.velocity_limits = {k: v for k, v in source.velocity_limits.items() if k in robot.joint_names}
     robot.source_kind = source.kind
+    if carried is not None:  # the point it carries, not the payload's body (the most distal now)
+        robot.end_effector_request, robot.end_effector_offset = end_effector, end_effector_offset
+        robot.__dict__["end_effector"] = carried
+        if "most distal" in carried.how:
+            robot.notes.append(
+                f'end effector: {carried.describe()}; name another with end_effector = "NAME" in the task'
+            )
+        return robot
     if end_effector is not None or end_effector_offset is not None:
         return with_end_effector(robot, end_effector, end_effector_offset)
     return robot

@@ -110,11 +110,15 @@ def program_spec(task: Task, boundary: Boundary, limits: Limits | None = None) -
 def _robot(task: Task, armature: dict[str, float] | None = None) -> Robot:
     robot = load_robot(
         task.model,
+        # the payload is carried at the task's end effector: load_robot must know it
+        end_effector=task.end_effector if task.payload is not None else None,
+        end_effector_offset=task.end_effector_offset if task.payload is not None else None,
         joints=task.joints,
         frozen=task.frozen,
         frozen_in_degrees=True,
         where=str(task.path),
         armature=armature,
+        payload=task.payload,
     )
     if task.end_effector is not None or task.end_effector_offset is not None:
         robot = with_end_effector(robot, task.end_effector, task.end_effector_offset, task.where(None, "end_effector"))

@@ -29,6 +29,9 @@ MAX_RESULT_BYTES = 64 * 1024 * 1024  # a saved result is a few kilobytes; refuse
 MAX_TERMS = 10_000  # weights per joint a saved result may carry
 
 
+MISSING = object()  # a result saved before payloads were recorded: its payload is not checked
+
+
 @dataclass(frozen=True)
 class SavedResult:
     """What a replay needs from a saved solve: the program and whether it converged."""
@@ -40,6 +43,7 @@ class SavedResult:
     base: str
     converged: bool
     status: str
+    payload: Any = None  # as saved (a dict or None); absent in results saved before payloads: MISSING
 
 
 def model_digest(path: str | Path) -> str:
@@ -151,7 +155,16 @@ def load_result(path: str | Path, model: Path, joints: tuple[str, ...]) -> Saved
     weights = np.array(
         [[_number(path, f"weights[{i}][{j}]", v) for j, v in enumerate(r)] for i, r in enumerate(rows)], dtype=float
     ).reshape(n, m)
-    return SavedResult(path, weights, T, saved["terms"], saved["base"], saved["converged"], saved["status"])
+    return SavedResult(
+        path,
+        weights,
+        T,
+        saved["terms"],
+        saved["base"],
+        saved["converged"],
+        saved["status"],
+        saved.get("payload", MISSING),
+    )
 
 
 def saved_program(saved: SavedResult, exp: Experiment) -> ProgramResult:
@@ -169,6 +182,14 @@ def saved_program(saved: SavedResult, exp: Experiment) -> ProgramResult:
                 f"{saved.path}: {key}: {quote(getattr(saved, key))}, but the task {exp.task.path} has {label} "
                 f"{quote(task_value)}: the same weights under another {label} are another motion"
             )
+    task_payload = exp.task.payload.to_dict() if exp.task.payload is not None else None
+    if saved.payload is not MISSING and saved.payload != task_payload:
+        said = "none" if saved.payload is None else quote(saved.payload)
+        carried = "none" if exp.task.payload is None else exp.task.payload.describe()
+        raise InputError(
+            f"{saved.path}: payload: saved for payload {said}, but the task {exp.task.path} carries "
+            f"{carried}: the motion was optimised for another load"
+        )
     spec = replace(
         exp.spec, terms=saved.terms, base=saved.base, n_terms=saved.weights.shape[1], T=saved.T, free_T=False
     )

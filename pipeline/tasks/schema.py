@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from pipeline.errors import InputError, one_line, quote
+from pipeline.model.payload import Payload, payload_from
 from pipeline.motion.laws import DEFAULT_LAW, LAWS
 from pipeline.problem.actuators import check_table
 from pipeline.problem.objectives import OBJECTIVES
@@ -99,6 +100,7 @@ class Task:
     actuators: dict[str, dict[str, Any]] = field(default_factory=dict)  # joint -> drive fields
     simulation: SimulationSettings = field(default_factory=SimulationSettings)
     standard: StandardSettings = field(default_factory=StandardSettings)
+    payload: Payload | None = None  # carried at the end effector for the whole motion
 
     def where(self, table: str | None, key: str) -> str:
         """How errors name a key of this file: ``path: [table] key``."""
@@ -153,6 +155,11 @@ SCHEMA: dict[str | None, dict[str, tuple[str, bool]]] = {
         "integrator": ("str", False),
         "tolerance": ("posnumber", False),
         "time_limit": ("posnumber", False),
+    },
+    "payload": {
+        "mass": ("posnumber", False),  # required where the table is given (load_task)
+        "com": ("numlist", False),
+        "inertia": ("numlist", False),
     },
     "standard": {
         "law": ("str", False),
@@ -329,6 +336,13 @@ def load_task(path: str | Path) -> Task:
     if offset is not None and len(offset) != 3:
         raise InputError(f"{path}: end_effector_offset: expected 3 numbers (x, y, z in metres), got {len(offset)}")
 
+    payload = None
+    if "payload" in raw:
+        given = values["payload"]
+        if "mass" not in given:
+            raise InputError(f"{path}: [payload] mass: missing key (kg)")
+        payload = payload_from(given["mass"], given.get("com"), given.get("inertia"), f"{path}: [payload]")
+
     if prog.get("objective") == "time":
         # the least time is what it minimises: T is free by itself (its T the start)
         if prog.get("free_T") is False:
@@ -357,6 +371,7 @@ def load_task(path: str | Path) -> Task:
         actuators=actuators,
         simulation=SimulationSettings(**values["simulation"]),
         standard=StandardSettings(**values["standard"]),
+        payload=payload,
     )
     validate_program(task)
     return task
