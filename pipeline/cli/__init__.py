@@ -186,6 +186,10 @@ def _main(argv: Sequence[str] | None) -> int:
         signal.signal(signal.SIGTERM, _terminate)
         signal.signal(signal.SIGINT, signal.default_int_handler)
         args = build_parser().parse_args(argv)
+        if getattr(args, "long", False):
+            from pipeline.util.waits import allow_long
+
+            allow_long()
         with common.compile_notices():  # a library's first compile says so (pipeline.util.native)
             return args.func(args)
     except InputError as exc:

@@ -57,7 +57,11 @@ def run(args: argparse.Namespace) -> int:
     if not args.no_layout and LAYOUT_TASK.is_file():
         layout = [LAYOUT_TASK] + ([LAYOUT_GALLERY_TASK] if LAYOUT_GALLERY_TASK.is_file() else [])
     with_scaling, with_limits = not args.no_scaling, not args.no_limits
-    common.say(bench.estimate(cases, args.peers, with_scaling, with_limits, len(layout)).line())
+    from pipeline.util.waits import check_wait
+
+    estimate = bench.estimate(cases, args.peers, with_scaling, with_limits, len(layout))
+    check_wait("bench", estimate.seconds, "from the parts' times measured on a 2-core machine")
+    common.say(estimate.line())
     result = bench.run(cases, log=common.say, peers=args.peers, with_scaling=with_scaling, with_limits=with_limits)
     if layout:
         from pipeline.bench import layout as layout_bench

@@ -21,7 +21,17 @@ EXIT_OK, EXIT_NOT_CONVERGED, EXIT_INPUT = 0, 1, 2
 
 
 class Parser(argparse.ArgumentParser):
-    """argparse, but a usage error is one line and exit status 2 (no usage dump)."""
+    """argparse, but a usage error is one line and exit status 2 (no usage dump); every command
+    takes ``--long`` (:mod:`pipeline.util.waits`)."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        if " " in self.prog:  # a command's parser ("pipeline solve"), not the program's
+            self.add_argument(
+                "--long",
+                action="store_true",
+                help="run work estimated at more than 10 minutes (a first compile, a layout, a benchmark)",
+            )
 
     def error(self, message: str):  # type: ignore[override]
         raise InputError(f"{self.prog}: {message}")

@@ -87,6 +87,36 @@ def _overrides(args: argparse.Namespace) -> dict:
     return {k: v for k, v in values.items() if v is not None}
 
 
+ESTIMATE_FROM = 8  # placements from which a study is timed before it starts (below: its progress lines)
+
+
+def _check_duration(study, exp, client) -> None:
+    """A study's duration estimated from one placement (the nominal one, after the kernels are
+    loaded) times the placements over the workers: said in one line, and refused beyond the
+    bound unless --long (pipeline.util.waits)."""
+    import time
+
+    import numpy as np
+
+    from pipeline.layout.evaluate import bind, evaluate_placement
+    from pipeline.layout.runner import describe_client
+    from pipeline.solvers.engine import warm_up
+    from pipeline.util.waits import check_wait, duration
+
+    if study.size < ESTIMATE_FROM:
+        return
+    warm_up(exp.dynamics)  # a first compile is not a placement's time
+    bound = bind(study, exp)
+    t0 = time.perf_counter()
+    evaluate_placement(bound, -1, None, np.zeros(4))
+    each = time.perf_counter() - t0
+    workers = max(1, len(client.scheduler_info()["workers"])) if client is not None else 1
+    seconds = each * study.size / workers
+    how = f"one placement took {each:.3g} s, on {describe_client(client)}"
+    check_wait(f"layout of {study.size} placements", seconds, how)
+    common.say(f"layout: about {duration(seconds)} for {study.size} placements ({how})")
+
+
 def run(args: argparse.Namespace) -> int:
     from pipeline.layout import outputs, runner
     from pipeline.layout.study import DEFAULT_CHUNK, Study, file_sha256, layout_table, make_grid
@@ -122,6 +152,7 @@ def run(args: argparse.Namespace) -> int:
             f"layout: starting a LocalCluster of {args.workers or 'one worker per core, '} single-threaded workers"
         )
     with runner.open_client(args.workers, args.scheduler) as client:
+        _check_duration(study, exp, client)
         result = runner.run_study(study, exp, out_dir, client, args.resume, say=common.say)
     common.say(f"layout: writing {out_dir}")
     summary, _ = outputs.write_outputs(result, out_dir)

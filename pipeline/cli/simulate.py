@@ -83,6 +83,10 @@ def run(args: argparse.Namespace) -> int:
         if value is not None and not value > 0:
             raise InputError(f"{flag}: must be > 0, got {value}")
     actuators.check_simulatable(exp.robot)
+    if out_dir is not None:  # a FIFO or a folder where a file goes: refused now, not after the replay
+        from pipeline.io.outputs import check_targets
+
+        check_targets(out_dir, exp.task.path.stem, exp.robot)
     if args.result:
         from pipeline.tasks.results import load_result, saved_program
 

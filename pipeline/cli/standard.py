@@ -71,6 +71,10 @@ def run(args: argparse.Namespace) -> int:
         if not T > 0:
             raise InputError(f"--sweep: every traveling time must be > 0, got {T}")
     exp = prepare(task)
+    if out_dir is not None:  # a FIFO or a folder where a file goes: refused before any work
+        from pipeline.io.outputs import check_targets
+
+        check_targets(out_dir, f"{exp.task.path.stem}_standard", exp.robot)
     bias, kin = _bias_factory(args.kinematics), args.kinematics
     settings = exp.task.standard
     sweep_Ts = args.sweep if args.sweep is not None else None

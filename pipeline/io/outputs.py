@@ -96,6 +96,30 @@ RECORDINGS = ("mcap", "foxglove", "rrd")  # the logs of an experiment
 EVERYTHING = (*RECORDINGS, "figures")
 
 
+def planned_files(out_dir: Path, stem: str, robot: Robot, kinds: Sequence[str] = EVERYTHING) -> list[Path]:
+    """The files the built-in writers ``kinds`` would write in ``out_dir`` (a registered writer's
+    are not known before it runs): what a command checks before it computes anything."""
+    names = {
+        "mcap": [f"{stem}.mcap"],
+        "foxglove": [f"{stem}.foxglove.json"],
+        "rrd": [f"{stem}.rrd"],
+        "figures": [f"{stem}_{j}_{q}.png" for j in robot.joint_names for q in ("q", "tau")]
+        + [f"{stem}_paths_{plane}.png" for plane in ("xz", "xy")],
+    }
+    return [Path(out_dir) / name for kind in kinds for name in names.get(kind, [])]
+
+
+def check_targets(out_dir: Path, stem: str, robot: Robot, kinds: Sequence[str] = EVERYTHING) -> None:
+    """Refuse, before any work, a planned file that is not a regular file (a FIFO, a device, a
+    socket, a folder, a link loop) in ``out_dir``: the write would refuse it only at its end.
+
+    Raises:
+        OutputError: one line naming the path (:func:`pipeline.util.files.output_target`).
+    """
+    for path in planned_files(out_dir, stem, robot, kinds):
+        fileio.output_target(path)
+
+
 def register_writer(writer: Writer) -> None:
     """Add an output format (its name must be new)."""
     if writer.name in WRITERS:

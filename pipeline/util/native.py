@@ -52,6 +52,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from pipeline.util.files import OutputError, live_temporary, sweep_stale_parts, write_text
+from pipeline.util.waits import check_wait
 
 # -O3: the solver's assembly loops (rows of the band) vectorise; no -march=native, so a cached
 # library also runs on another CPU of the same architecture sharing the home folder
@@ -543,6 +544,8 @@ def build(recipe: Recipe, what: str, fallback: str, notice: str | None = None) -
     reason = retry or ("first use" if damage == "missing" else "the cached one was damaged")
     # the warnings' name as the notice's: "the compiled SUMT stage (6 joints)" -> "the SUMT stage for 6 joints"
     label = notice or re.sub(r" \((\d+ joints?)\)$", r" for \1", what.replace("the compiled ", "the ", 1))
+    # a compile estimated beyond the bound needs --long: said before it starts, never a silent wait
+    check_wait(f"compiling {label}", compile_seconds(recipe), f"{source_bytes(recipe) / 1e6:.2g} MB of C, cached after")
     _announce(recipe, label, lib_path, reason)
     try:
         _compile_library(cc, recipe, lib_path)

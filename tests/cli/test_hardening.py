@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import MODELS, ROOT
+from conftest import MODELS, ROOT, TASKS
 
 from pipeline.errors import InputError
 from pipeline.util import files as fileio
@@ -570,3 +570,16 @@ def test_an_rrd_on_a_disk_that_fills_ends_in_one_line(tmp_path):
             (mnt / "filler").unlink()
     finally:
         subprocess.run(["umount", str(mnt)], capture_output=True)
+
+
+def test_a_layout_estimated_beyond_the_bound_needs_long(tmp_path, capsys):
+    """A 1000 x 1000 grid (13 h at one placement in 0.05 s) is refused in one line with its
+    estimate before any placement runs, and nothing is written."""
+    from pipeline.cli import main
+
+    out = tmp_path / "big"
+    argv = ["layout", str(TASKS / "task_a.toml"), "--x", "-0.2", "0.1", "1000", "--z", "-0.1", "0.1", "1000"]
+    code = main([*argv, "--workers", "0", "--out", str(out)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and err[-1].startswith("error: layout of 1000000 placements: about ")
+    assert "pass --long" in err[-1] and not out.exists()

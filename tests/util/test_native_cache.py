@@ -230,3 +230,24 @@ def test_a_damaged_cache_entry_is_rebuilt_with_one_warning(kind, cache, tmp_path
     assert sorted(p.name for p in cache.iterdir()) == sorted(
         [lib.name, native.checksum_path(lib).name, other_lib.name, native.checksum_path(other_lib).name]
     )
+
+
+def test_a_compile_estimated_beyond_the_bound_needs_long(cache, tmp_path, monkeypatch):
+    """A first compile estimated past LONG_WAIT_SECONDS is refused in one line with its estimate,
+    before the compiler runs (nothing cached, nothing remembered as failed); with long work asked
+    for it is built; and the timeout a large build gets is its estimate's multiple."""
+    from pipeline.errors import InputError
+    from pipeline.util import waits
+
+    recipe = _recipe(tmp_path)
+    monkeypatch.setattr(native, "compile_seconds", lambda r: 1500.0)
+    monkeypatch.delenv(waits.LONG_ENV, raising=False)
+    with pytest.raises(InputError) as err:
+        native.load(recipe, "the test library", "the fallback runs")
+    said = str(err.value)
+    assert said.startswith("compiling the test library: about 25 min (") and "pass --long" in said
+    assert not any(cache.glob("*.so")) and not any(cache.glob("*.failed"))
+    assert native.compile_timeout(recipe) == native.TIMEOUT_MARGIN * 1500.0
+    monkeypatch.setenv(waits.LONG_ENV, "1")
+    lib, said = _load(recipe)
+    assert lib is not None and lib.answer() == 42 and said == []
