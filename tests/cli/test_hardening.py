@@ -16,6 +16,7 @@ import os
 import re
 import shutil
 import signal
+import stat
 import subprocess
 import sys
 import time
@@ -583,3 +584,20 @@ def test_a_layout_estimated_beyond_the_bound_needs_long(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and err[-1].startswith("error: layout of 1000000 placements: about ")
     assert "pass --long" in err[-1] and not out.exists()
+
+
+@pytest.mark.parametrize("command", ["simulate", "standard"])
+def test_a_fifo_where_an_output_goes_is_refused_before_any_work(tmp_path, capsys, command):
+    """simulate / standard --out DIR with a FIFO at one of the files they would write: one line,
+    exit 2, before the replay or the plan (not at the write, after the work), the FIFO untouched."""
+    from pipeline.cli import main
+
+    out = tmp_path / "out"
+    out.mkdir()
+    stem = "task_a" if command == "simulate" else "task_a_standard"
+    fifo = out / f"{stem}.rrd"
+    os.mkfifo(fifo)
+    code = main([command, str(TASKS / "task_a.toml"), "--out", str(out)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and err[0].startswith("error: ") and str(fifo) in err[0], err
+    assert stat.S_ISFIFO(os.stat(fifo).st_mode) and sorted(out.iterdir()) == [fifo]
