@@ -20,7 +20,8 @@ For each case (a prepared experiment and a T; objective 1, fixed T; :mod:`~pipel
    (building compiled kernels, the collocation NLP and its IPOPT instance, the FDDP problem), and
    caches of it are reused by all.
 
-Besides: the solve time against the terms per joint (:func:`scaling`), the solves within limits
+Besides: a fresh process's solve against the steady state (:mod:`~pipeline.bench.fresh`),
+the solve time against the terms per joint (:func:`scaling`), the solves within limits
 (:mod:`~pipeline.bench.limits`), the layout study's rates (:mod:`~pipeline.bench.layout`, not
 imported here: it brings Dask), the duration estimate printed before a run
 (:mod:`~pipeline.bench.estimate`) and the text (:mod:`~pipeline.bench.report`).
@@ -37,6 +38,7 @@ from pipeline.bench import timing
 from pipeline.bench.cases import BenchCase, default_cases, generic_cases, task_cases
 from pipeline.bench.compare import ACCURACY, SPEEDUP_TARGET, run_case, scaling, target_met
 from pipeline.bench.estimate import Estimate, estimate
+from pipeline.bench.fresh import fresh_process
 from pipeline.bench.limits import limits_cases, run_limits_case
 from pipeline.bench.mesh import MESH_GRANULARITY, smallest_sufficient
 from pipeline.bench.peers import FddpCase, peer_terminal_weight, peers_available
@@ -97,8 +99,14 @@ def run(
             if c.scaling:
                 rows += scaling(c, log=log)
     limits = [run_limits_case(c, log) for c in limits_cases(bench_cases)] if with_limits else []
+    fewest = min(bench_cases, key=lambda c: c.experiment.robot.n)
+    if log:
+        log(f"bench: a fresh process against the steady state ({fewest.name})")
+    path = fewest.experiment.task.path
+    first = fresh_process(path) if path.is_file() else None  # a generated case has no file to run
     return {
         "cases": cases,
+        "fresh_process": first,
         "scaling": rows,
         "limits": limits,
         "joints_growth": joints_growth(cases),

@@ -71,6 +71,11 @@ class Estimate:
         )
 
 
+FRESH_SECONDS = (
+    5.0  # the fresh processes against the steady state (pipeline.bench.fresh): 5 x 0.6 s and the warm solves
+)
+
+
 def estimate(
     bench_cases: Sequence[BenchCase], peers: bool, with_scaling: bool, with_limits: bool, layout_studies: int
 ) -> Estimate:
@@ -84,5 +89,6 @@ def estimate(
         + sum(_by_joints(SCALING_SECONDS, n) for n in scaling)
         + sum(_by_joints(LIMITS_SECONDS, n) for n in limits)
         + LAYOUT_SECONDS * layout_studies
+        + FRESH_SECONDS
     )
     return Estimate(seconds, len(joints), len(scaling), len(limits), layout_studies, peers)

@@ -110,6 +110,10 @@ def format_table(result: dict) -> str:
                 + ("-" if up is None else f"{up:.1f}")
                 + (f" ({col['reason']})" if col.get("reason") else "")
             )
+    if result.get("fresh_process"):
+        from pipeline.bench.fresh import fresh_line
+
+        lines.append(fresh_line(result["fresh_process"]))
     m = result["machine"]
     lines.append(
         f"machine: {m['cpu']}, {m['cores']} cores, load {m['load_average']}, {m['system']}, Python {m['python']}, "

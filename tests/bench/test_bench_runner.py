@@ -12,7 +12,7 @@ import pytest
 from conftest import ROOT, TASKS
 
 from pipeline import bench
-from pipeline.bench import compare, limits, mesh, timing
+from pipeline.bench import compare, fresh, limits, mesh, timing
 from pipeline.solvers import driver
 from pipeline.tasks.experiment import prepare
 
@@ -58,6 +58,7 @@ def test_one_case_end_to_end(monkeypatch):
     monkeypatch.setattr(timing, "MIN_REPEATS", 2)
     monkeypatch.setattr(timing, "MIN_SECONDS", 0.0)
     monkeypatch.setattr(mesh, "MESH_MAX", 120)
+    monkeypatch.setattr(fresh, "FRESH_RUNS", 2)
     exp = prepare(TASKS / "task_a.toml")
     result = bench.run([bench.BenchCase("A", exp, 0.45)], with_scaling=False, with_limits=False)
     c = result["cases"][0]
@@ -75,6 +76,10 @@ def test_one_case_end_to_end(monkeypatch):
     assert a["ritz"]["relative_error"] <= bench.ACCURACY and a["collocation"]["relative_error"] <= bench.ACCURACY
     text = bench.format_table(result)
     assert "At equal accuracy" in text and "At the target accuracy" in text and c["task"] in text
+    first = result["fresh_process"]  # speed is the benchmark's to report, not a test's to assert
+    assert first["runs"] == 2 and first["fresh_solve_seconds"] > 0 and first["warm_solve_seconds"] > 0
+    assert first["ratio"] == pytest.approx(first["fresh_solve_seconds"] / first["warm_solve_seconds"])
+    assert "fresh process" in text and "outside its solve" in text
 
 
 def test_within_limits_both_solvers_keep_the_same_limits_at_equal_accuracy(monkeypatch):
