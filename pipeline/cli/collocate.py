@@ -124,7 +124,6 @@ def _jerks(result) -> np.ndarray:
 def _failure(result, results, conv) -> str | None:
     """Why the command exits 1, in one line (None: it does not): the mesh asked for did not
     converge, another mesh of the refinement did not, or the refinement did not settle."""
-    from pipeline.solvers.refinement import CONVERGENCE_RTOL
 
     def ipopt(r) -> str:
         return f"{r.status.value} (IPOPT: {r.ipopt_status}) after {r.iterations} iterations"
@@ -138,11 +137,7 @@ def _failure(result, results, conv) -> str | None:
         return "the mesh refinement did not settle: " + "; ".join(
             f"the collocation on {r.nodes} mesh points did not converge: {ipopt(r)}" for r in failed
         )
-    coarse, fine = conv.nodes[-2:]
-    return (
-        f"the mesh refinement did not settle: the relative change of the value between the two finest meshes "
-        f"(N = {coarse} and {fine}) is {conv.relative_change:.3g}, above the tolerance {CONVERGENCE_RTOL:g}"
-    )
+    return f"the mesh refinement did not settle: {conv.why_not()}"
 
 
 START_SAMPLES = 401  # samples of the saved motion the collocation start is interpolated from

@@ -14,6 +14,10 @@ from pipeline.solvers.collocation import SCHEME_ORDER, CollocationResult, Guess,
 
 REFINE_NODES = (50, 100, 200, 400)
 CONVERGENCE_RTOL = 1e-6  # relative change between the two finest meshes that counts as converged
+# or: the finest value's estimated relative error at most this (the order the meshes show, or the
+# first order of a motion whose limits switch on and off, never the scheme's fourth alone)
+SETTLE_RTOL = 1e-5
+SLOWEST_ORDER = 1.0  # where the three finest values show no order: a kink's (a limit switching)
 
 
 def refine(
@@ -55,7 +59,11 @@ class MeshConvergence:
     ``relative_change`` compares the two finest meshes; ``observed_order`` is the order p with
     which the differences of the three finest values shrink (``None`` if they do not shrink
     monotonically); ``extrapolated`` is Richardson's estimate of the continuous optimum with the
-    scheme's order, and ``error_estimate`` its distance from the finest value.
+    scheme's order, and ``error_estimate`` its distance from the finest value. ``settle_estimate``
+    is the finest value's error by the order the meshes show (clipped to 0.5 ... the scheme's), or by
+    the first order where they show none (a limit that switches on and off puts kinks in the
+    motion, and the observed order falls to 1-2): what ``converged`` judges by, beside the
+    relative change (``order_used``: the order it took).
     """
 
     nodes: tuple[int, ...]
@@ -65,6 +73,8 @@ class MeshConvergence:
     observed_order: float | None
     extrapolated: float
     error_estimate: float
+    settle_estimate: float = math.nan
+    order_used: float = math.nan
 
     def to_dict(self) -> dict:
         """A JSON-ready copy."""
@@ -76,7 +86,23 @@ class MeshConvergence:
             "observed_order": self.observed_order,
             "extrapolated": self.extrapolated,
             "error_estimate": self.error_estimate,
+            "settle_estimate": self.settle_estimate,
+            "order_used": self.order_used,
         }
+
+    def why_not(self) -> str:
+        """Why it did not settle (one clause), for a refinement whose every mesh converged."""
+        coarse, fine = self.nodes[-2:]
+        shown = (
+            f"the order the meshes show, {self.observed_order:.2f}"
+            if self.observed_order is not None
+            else f"order {self.order_used:g} assumed: the three finest values show none"
+        )
+        return (
+            f"between N = {coarse} and {fine} the value changes by {self.relative_change:.3g} (relative), an "
+            f"estimated error of {self.settle_estimate / max(abs(self.values[-1]), math.ulp(1.0)):.3g} by "
+            f"{shown}, above the tolerance {SETTLE_RTOL:g}"
+        )
 
 
 def observed_order(h: Sequence[float], values: Sequence[float]) -> float | None:
@@ -127,12 +153,17 @@ def mesh_convergence(
     # J* = J_f + (J_f - J_c) h_f^p / (h_c^p - h_f^p): exact for J = J* + C h^p
     extrapolated = fine + (fine - coarse) * h[-1] ** order / (h[-2] ** order - h[-1] ** order)
     p = observed_order(h[-3:], values[-3:]) if len(values) >= 3 else None
+    used = min(max(p, 0.5), order) if p is not None else SLOWEST_ORDER
+    settle = abs(fine - coarse) * h[-1] ** used / (h[-2] ** used - h[-1] ** used)
+    settled = change < rtol or settle <= SETTLE_RTOL * max(abs(fine), math.ulp(1.0))
     return MeshConvergence(
         nodes=nodes,
         values=values,
         relative_change=change,
-        converged=change < rtol and all(r.converged for r in ordered),
+        converged=settled and all(r.converged for r in ordered),
         observed_order=p,
         extrapolated=extrapolated,
         error_estimate=abs(extrapolated - fine),
+        settle_estimate=settle,
+        order_used=used,
     )

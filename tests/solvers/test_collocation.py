@@ -304,3 +304,34 @@ def test_ipopt_prints_nothing_on_stdout():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True)
     assert out.stdout == ""
+
+
+def _power_law(p: float, c: float, wobble: float = 0.0):
+    def fake(N: int) -> collocation.CollocationResult:
+        h = 1.0 / (N - 1)
+        r = object.__new__(collocation.CollocationResult)
+        r.nodes, r.status = N, SolveStatus.CONVERGED
+        r.objective_value = 7.0 + c * h**p + wobble * (-1) ** (N.bit_length() % 2)  # alternating signs
+        return r
+
+    return [fake(N) for N in (50, 100, 200, 400)]
+
+
+def test_a_refinement_settles_by_its_error_estimate_where_a_limit_makes_it_first_order():
+    """Active limits put kinks in the motion: the values converge at first order, and meshes that
+    agree to 1e-5 used to end ``not settled`` (the rule asked for a change below 1e-6). The rule
+    now judges the finest value's estimated error, by the order the meshes show: settled where
+    that is at most 1e-5, and where not, one clause says by how much."""
+    settled = refinement.mesh_convergence(_power_law(1.0, 0.02))  # change 7e-6, error 7e-6 (relative)
+    assert settled.converged and settled.observed_order == pytest.approx(1.0, abs=1e-3)
+    assert settled.relative_change > refinement.CONVERGENCE_RTOL
+    assert settled.settle_estimate == pytest.approx(abs(settled.values[-1] - 7.0), rel=1e-2)  # the true error
+    slow = refinement.mesh_convergence(_power_law(1.0, 0.2))  # error 7e-5: not settled, and why
+    assert not slow.converged
+    why = slow.why_not()
+    assert why.startswith("between N = 200 and 400 the value changes by") and "the order the meshes show, 1.00" in why
+    assert "above the tolerance 1e-05" in why
+    # no order shown (the differences change sign): the first order is assumed, not the scheme's fourth
+    odd = refinement.mesh_convergence(_power_law(4.0, 0.0, wobble=1e-4))
+    assert odd.observed_order is None and odd.order_used == refinement.SLOWEST_ORDER and not odd.converged
+    assert "order 1 assumed" in odd.why_not()
