@@ -161,10 +161,15 @@ TERMS_RATIO_MAX = 0.25  # the changes must shrink this much per doubling to be e
 
 def terms_error_estimate(values: Sequence[float]) -> float | None:
     """The relative error of the last optimum of a term-doubling sequence, estimated from the
-    changes between levels: the last change (an upper bound where each doubling at least halves
-    the error), or, when the last two changes shrink by a ratio rho <= TERMS_RATIO_MAX (the
-    sequence converges geometrically), that change extrapolated: ``d rho / (1 - rho)``. None
-    with one level. Round-off (1e-13) counts as settled."""
+    changes between levels, as a bound under the geometric model of the sequence (each doubling
+    multiplies the error by the ratio rho of the last two changes): the tail ``d rho / (1 - rho)``
+    of the last change ``d``. Where rho <= 1/2 that tail is below ``d``, and the last change is
+    kept (an upper bound where each doubling at least halves the error) unless rho <=
+    TERMS_RATIO_MAX, where the sequence converges so fast that the tail itself is taken. Where
+    rho > 1/2 (a motion riding its limits converges algebraically: m^-1 is rho = 1/2, m^-0.5 is
+    0.71) the tail is larger than ``d``, and it is what is reported: taking ``d`` there had a
+    6-joint least time stop at an estimate of 4e-5 where the true error was 6e-4. Changes that do
+    not shrink (rho >= 1): no bound, inf. None with one level; round-off (1e-13) counts as settled."""
     if len(values) < 2:
         return None
     f = values[-1]
@@ -176,6 +181,8 @@ def terms_error_estimate(values: Sequence[float]) -> float | None:
     if len(values) >= 3:
         d1 = abs(values[-2] - values[-3])
         rho = d2 / d1 if d1 > 0 else math.inf
-        if rho <= TERMS_RATIO_MAX:
-            estimate = min(estimate, d2 * rho / (1.0 - rho) / scale)
+        if rho >= 1.0:
+            return math.inf
+        tail = d2 * rho / (1.0 - rho) / scale
+        estimate = tail if (rho <= TERMS_RATIO_MAX or rho > 0.5) else estimate
     return estimate

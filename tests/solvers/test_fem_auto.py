@@ -1,6 +1,7 @@
 """Automatic term count (n_terms = "auto") and finite elements in time (the B-spline family)."""
 
 import json
+import math
 from dataclasses import replace
 from itertools import pairwise
 
@@ -202,3 +203,17 @@ def test_automatic_terms_keep_the_next_start_inside_the_allowed_range_of_T(a_pri
     )
     res = driver.solve(spec, a_prime.dynamics)
     assert res.status.value == "infeasible" and len(res.extra["terms_history"]) >= 2
+
+
+def test_a_slowly_converging_sequence_is_not_reported_as_settled():
+    """A motion that rides its limits converges algebraically: changes that shrink by 0.8 per
+    doubling leave 4 times the last change to go (the geometric tail), which is what is reported,
+    not the last change (a 6-joint least time stopped at an estimate of 4e-5 with a true error of
+    6e-4); changes that do not shrink give no bound at all."""
+    est = auto_terms.terms_error_estimate
+    f = [1.3, 1.2, 1.12]  # changes 0.1, 0.08: rho 0.8
+    assert est(f) == pytest.approx(0.08 * 0.8 / 0.2 / 1.12)
+    errors = 0.5 * 0.8 ** np.arange(12)  # the exact geometric model: the estimate is the true error
+    values = list(1.0 + errors)
+    assert est(values) == pytest.approx(errors[-1] / values[-1], rel=1e-9)
+    assert est([1.0, 1.1, 1.3]) == math.inf
