@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -156,33 +157,47 @@ def _more_terms_may_meet_the_limits(r: ProgramResult, previous: float) -> bool:
     return r.status is SolveStatus.INFEASIBLE and 0.0 < v <= VIOLATION_SHRINK * previous
 
 
-TERMS_RATIO_MAX = 0.25  # the changes must shrink this much per doubling to be extrapolated
+TERMS_RATIO_MAX = 0.25  # two successive changes shrinking at least this much per doubling: spectral
+TERMS_RATIO_ONE = 0.01  # with one ratio only, it must show spectral convergence this plainly
 
 
 def terms_error_estimate(values: Sequence[float]) -> float | None:
     """The relative error of the last optimum of a term-doubling sequence, estimated from the
-    changes between levels, as a bound under the geometric model of the sequence (each doubling
-    multiplies the error by the ratio rho of the last two changes): the tail ``d rho / (1 - rho)``
-    of the last change ``d``. Where rho <= 1/2 that tail is below ``d``, and the last change is
-    kept (an upper bound where each doubling at least halves the error) unless rho <=
-    TERMS_RATIO_MAX, where the sequence converges so fast that the tail itself is taken. Where
-    rho > 1/2 (a motion riding its limits converges algebraically: m^-1 is rho = 1/2, m^-0.5 is
-    0.71) the tail is larger than ``d``, and it is what is reported: taking ``d`` there had a
-    6-joint least time stop at an estimate of 4e-5 where the true error was 6e-4. Changes that do
-    not shrink (rho >= 1): no bound, inf. None with one level; round-off (1e-13) counts as settled."""
+    changes between levels so that it bounds the true error.
+
+    With ``d`` the last change and rho the ratio of the last two changes:
+
+    * the last change ``d``: a bound wherever the error at least halves per doubling (an
+      algebraic convergence m^-p with p >= 1, as a motion riding its limits shows);
+    * its geometric tail ``d rho / (1 - rho)``, larger than ``d``, where rho > 1/2 (slower than
+      m^-1: m^-0.5 is rho = 0.71); inf where the changes do not shrink (rho >= 1);
+    * the tail, smaller than ``d``, only where the sequence shows spectral convergence: the last
+      two ratios at most TERMS_RATIO_MAX and falling, or the only ratio at most TERMS_RATIO_ONE.
+
+    Measured where the old rule (extrapolate on one ratio <= 1/4, else ``d``) was not a bound: a
+    6-joint least time within velocity and acceleration limits (B-splines: changes shrinking by
+    0.25 then 0.11, estimate 3.7e-5, true error 2.0e-4 against the closed form; Legendre: ratios
+    near 1/2 and above). None with one level; round-off (1e-13) counts as settled."""
     if len(values) < 2:
         return None
     f = values[-1]
     scale = max(abs(f), 1e-300)
-    d2 = abs(values[-1] - values[-2])
-    if d2 <= 1e-13 * (1.0 + abs(f)):
+    changes = [abs(b - a) for a, b in itertools.pairwise(values)]
+    d = changes[-1]
+    if d <= 1e-13 * (1.0 + abs(f)):
         return 0.0
-    estimate = d2 / scale
-    if len(values) >= 3:
-        d1 = abs(values[-2] - values[-3])
-        rho = d2 / d1 if d1 > 0 else math.inf
-        if rho >= 1.0:
-            return math.inf
-        tail = d2 * rho / (1.0 - rho) / scale
-        estimate = tail if (rho <= TERMS_RATIO_MAX or rho > 0.5) else estimate
-    return estimate
+    if len(changes) < 2:
+        return d / scale
+    ratios = [b / a if a > 0 else math.inf for a, b in itertools.pairwise(changes)]
+    rho = ratios[-1]
+    if rho >= 1.0:
+        return math.inf
+    tail = d * rho / (1.0 - rho) / scale
+    if rho > 0.5:
+        return tail
+    spectral = (
+        rho <= TERMS_RATIO_ONE
+        if len(ratios) == 1
+        else ratios[-2] <= TERMS_RATIO_MAX and rho <= TERMS_RATIO_MAX and rho <= ratios[-2]
+    )
+    return tail if spectral else d / scale

@@ -54,8 +54,18 @@ def test_error_estimate_of_a_doubling_sequence():
     est = auto_terms.terms_error_estimate
     assert est([2.0]) is None
     assert est([2.0, 1.5]) == pytest.approx(0.5 / 1.5)
-    f = [1.0 + 0.1, 1.0 + 0.01, 1.0 + 0.001]  # errors 0.1, 0.01, 0.001: ratio 0.1
-    assert est(f) == pytest.approx(0.009 * 0.1 / 0.9 / f[-1])
+    f = [1.0 + 0.1, 1.0 + 0.01, 1.0 + 0.001]  # errors 0.1, 0.01, 0.001: one ratio, 0.1: not plainly spectral
+    assert est(f) == pytest.approx(0.009 / f[-1])
+    f = [1.0 + 0.1, 1.0 + 1e-4, 1.0 + 1e-8]  # one ratio of 0.001: spectral, the tail
+    r = (1e-4 - 1e-8) / (0.1 - 1e-4)
+    assert est(f) == pytest.approx((1e-4 - 1e-8) * r / (1 - r) / f[-1])
+    f = [1.0 + 0.1, 1.0 + 0.02, 1.0 + 0.002, 1.0 + 0.00005]  # ratios 0.22 then 0.024: spectral
+    r = (0.002 - 0.00005) / (0.02 - 0.002)
+    assert est(f) == pytest.approx((0.002 - 0.00005) * r / (1 - r) / f[-1])
+    # the 6-joint least time within velocity and acceleration limits (B-splines, 9 to 65 terms):
+    # changes shrinking by 0.25 then 0.11, true error 2.0e-4 against the closed form 0.8093657 s
+    lt = [0.8212362541203038, 0.8120818878458161, 0.8097752437047979, 0.809525820461901]
+    assert est(lt) >= (lt[-1] - 0.8093657483653908) / 0.8093657483653908
     # no extrapolation where the changes do not shrink fourfold
     g = [1.3, 1.2, 1.15]
     assert est(g) == pytest.approx(0.05 / 1.15)
