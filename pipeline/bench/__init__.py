@@ -39,6 +39,7 @@ from pipeline.bench.cases import BenchCase, default_cases, generic_cases, task_c
 from pipeline.bench.compare import ACCURACY, SPEEDUP_TARGET, run_case, scaling, target_met
 from pipeline.bench.estimate import Estimate, estimate
 from pipeline.bench.fresh import fresh_process
+from pipeline.bench.kinematic import kinematic_case, run_kinematic_case
 from pipeline.bench.limits import limits_cases, run_limits_case
 from pipeline.bench.mesh import MESH_GRANULARITY, smallest_sufficient
 from pipeline.bench.peers import FddpCase, peer_terminal_weight, peers_available
@@ -99,6 +100,8 @@ def run(
             if c.scaling:
                 rows += scaling(c, log=log)
     limits = [run_limits_case(c, log) for c in limits_cases(bench_cases)] if with_limits else []
+    kin_case = kinematic_case(bench_cases) if with_limits else None
+    kinematic = run_kinematic_case(kin_case, log) if kin_case is not None else None
     fewest = min(bench_cases, key=lambda c: c.experiment.robot.n)
     if log:
         log(f"bench: a fresh process against the steady state ({fewest.name})")
@@ -107,6 +110,7 @@ def run(
     return {
         "cases": cases,
         "fresh_process": first,
+        "kinematic": kinematic,
         "scaling": rows,
         "limits": limits,
         "joints_growth": joints_growth(cases),

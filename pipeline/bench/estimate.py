@@ -71,6 +71,7 @@ class Estimate:
         )
 
 
+KINEMATIC_SECONDS = 70.0  # the least time against its closed form: two automatic solves (30 s at most) + meshes
 FRESH_SECONDS = (
     5.0  # the fresh processes against the steady state (pipeline.bench.fresh): 5 x 0.6 s and the warm solves
 )
@@ -90,5 +91,6 @@ def estimate(
         + sum(_by_joints(LIMITS_SECONDS, n) for n in limits)
         + LAYOUT_SECONDS * layout_studies
         + FRESH_SECONDS
+        + (KINEMATIC_SECONDS if with_limits else 0.0)
     )
     return Estimate(seconds, len(joints), len(scaling), len(limits), layout_studies, peers)

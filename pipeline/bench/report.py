@@ -110,6 +110,10 @@ def format_table(result: dict) -> str:
                 + ("-" if up is None else f"{up:.1f}")
                 + (f" ({col['reason']})" if col.get("reason") else "")
             )
+    if result.get("kinematic"):
+        from pipeline.bench.kinematic import kinematic_lines
+
+        lines.extend(kinematic_lines(result["kinematic"]))
     if result.get("fresh_process"):
         from pipeline.bench.fresh import fresh_line
 

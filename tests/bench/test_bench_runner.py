@@ -236,3 +236,32 @@ def test_the_estimate_counts_what_will_run():
         line = e.line()
         assert "\n" not in line and line.startswith("bench: ") and "estimated" in line
     assert "FDDP" in bare.line() and "FDDP" not in full.line()  # what it does not count, said
+
+
+def test_the_least_time_within_speed_and_acceleration_limits_is_held_against_its_closed_form(monkeypatch):
+    """The closed form (trapezoids and triangles), checked by hand; the bench row's true errors
+    are distances from it, and it says whether each estimate bounds its error (the plumbing:
+    small allowances; speed is the benchmark's to report)."""
+    from pipeline.bench import kinematic
+
+    v, a = np.array([2.0, 1.0]), np.array([4.0, 4.0])
+    T, own = kinematic.closed_form(np.zeros(2), np.array([3.0, 0.1]), v, a)
+    assert own[0] == pytest.approx(3.0 / 2.0 + 2.0 / 4.0)  # a trapezoid: 3 rad >= v^2 / a = 1
+    assert own[1] == pytest.approx(2.0 * np.sqrt(0.1 / 4.0))  # a triangle: 0.1 < 0.25
+    assert T == pytest.approx(2.0)
+    monkeypatch.setattr(kinematic, "KINEMATIC_TERMS_SECONDS", 2.0)
+    monkeypatch.setattr(kinematic, "KINEMATIC_MESHES", (25, 50))
+    exp = prepare(TASKS / "task_a_prime.toml")
+    row = kinematic.run_kinematic_case(bench.BenchCase("A'", exp, 0.69))
+    b = exp.spec.boundary
+    assert row["closed_form_T"] == pytest.approx(
+        kinematic.closed_form(b.q0, b.qT, np.full(2, np.pi), np.full(2, 8.0))[0]
+    )
+    for r in row["ritz"]:
+        assert r["T"] >= row["closed_form_T"] * (1 - 1e-6)  # nothing beats the least time
+        assert r["relative_error"] == pytest.approx(abs(r["T"] - row["closed_form_T"]) / row["closed_form_T"])
+        est = r["error_estimate"]
+        assert r["estimate_bounds_error"] == (est is not None and r["relative_error"] <= est)
+    assert all(c["status"] == "converged" for c in row["collocation"])
+    text = "\n".join(kinematic.kinematic_lines(row))
+    assert "closed form" in text and "legendre" in text and "bspline" in text
