@@ -302,12 +302,25 @@ def _first_error(stderr: bytes) -> str | None:
     return lines[0] if lines else None
 
 
+# the compiler's group leader: a shell that runs the compiler and, while it runs, checks that
+# this process is alive; if it is gone (even SIGKILLed, which no handler sees) it kills its whole
+# group (cc, cc1, as, ld); otherwise it exits with the compiler's status
+_GROUP_LEADER = (
+    'p=$PPID; "$@" & c=$!; '
+    "while kill -0 $c 2>/dev/null; do kill -0 $p 2>/dev/null || kill -KILL 0; sleep 0.1; done; "
+    "wait $c"
+)
+
+
 def _run_compiler(cmd: list[str], cwd: str, timeout: float) -> None:
-    """Run the compiler in a session of its own; its whole group is killed at the timeout, and
-    on any interruption (Ctrl-C no longer reaches a process outside the terminal's group)."""
+    """Run the compiler in a session of its own; its whole group is killed at the timeout, on any
+    interruption (Ctrl-C no longer reaches a process outside the terminal's group), and when this
+    process dies, even by SIGKILL (its group leader sees it gone within 0.1 s)."""
+    shell = shutil.which("sh")
+    argv = [shell, "-c", _GROUP_LEADER, "sh", *cmd] if shell else cmd
     try:
         proc = subprocess.Popen(
-            cmd,
+            argv,
             cwd=cwd,
             stdin=subprocess.DEVNULL,
             stdout=subprocess.PIPE,

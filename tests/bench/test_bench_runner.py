@@ -245,10 +245,10 @@ def test_the_least_time_within_speed_and_acceleration_limits_is_held_against_its
     from pipeline.bench import kinematic
 
     v, a = np.array([2.0, 1.0]), np.array([4.0, 4.0])
-    T, own = kinematic.closed_form(np.zeros(2), np.array([3.0, 0.1]), v, a)
+    least, own = kinematic.closed_form(np.zeros(2), np.array([3.0, 0.1]), v, a)
     assert own[0] == pytest.approx(3.0 / 2.0 + 2.0 / 4.0)  # a trapezoid: 3 rad >= v^2 / a = 1
     assert own[1] == pytest.approx(2.0 * np.sqrt(0.1 / 4.0))  # a triangle: 0.1 < 0.25
-    assert T == pytest.approx(2.0)
+    assert least == pytest.approx(2.0)
     monkeypatch.setattr(kinematic, "KINEMATIC_TERMS_SECONDS", 2.0)
     monkeypatch.setattr(kinematic, "KINEMATIC_MESHES", (25, 50))
     exp = prepare(TASKS / "task_a_prime.toml")

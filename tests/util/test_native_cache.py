@@ -251,3 +251,35 @@ def test_a_compile_estimated_beyond_the_bound_needs_long(cache, tmp_path, monkey
     monkeypatch.setenv(waits.LONG_ENV, "1")
     lib, said = _load(recipe)
     assert lib is not None and lib.answer() == 42 and said == []
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc")
+def test_a_sigkilled_process_leaves_no_compiler_behind(cache, tmp_path):
+    """SIGKILL reaches no handler: the compiler's group leader sees its parent gone and kills the
+    group (before, cc and cc1 ran on under init after `timeout -s KILL`)."""
+    import signal
+    import sys
+
+    cc, _runs, _slow = _slow_compiler(tmp_path)
+    recipe_dir = tmp_path / "r"
+    recipe_dir.mkdir()
+    script = (
+        "import sys\n"
+        "from pathlib import Path\n"
+        "from pipeline.util import native\n"
+        f"source = Path({str(recipe_dir / 'tiny.c')!r}); source.write_text({SOURCE!r})\n"
+        "native.load(native.Recipe.of('tiny-kill', sources=[source], defines={'ANSWER': 1}), 'x', 'y')\n"
+    )
+    env = {**os.environ, "CC": str(cc), "PIPELINE_CACHE": str(cache)}
+    proc = subprocess.Popen([sys.executable, "-c", script], env=env)
+    pids = tmp_path / "pids"
+    deadline = time.monotonic() + 30
+    while (not pids.exists() or len(pids.read_text().split()) < 2) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    shell, grandchild = (int(x) for x in pids.read_text().split())
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    deadline = time.monotonic() + 5
+    while (_live(shell) or _live(grandchild)) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not _live(shell) and not _live(grandchild)
