@@ -52,7 +52,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from pipeline.util.files import OutputError, live_temporary, sweep_stale_parts, write_text
-from pipeline.util.waits import check_wait
+from pipeline.util.waits import duration, long_allowed
 
 # -O3: the solver's assembly loops (rows of the band) vectorise; no -march=native, so a cached
 # library also runs on another CPU of the same architecture sharing the home folder
@@ -63,6 +63,7 @@ LIBS = ("-lm",)
 COMPILE_TIMEOUT = 120.0  # seconds a build may take; $PIPELINE_CC_TIMEOUT overrides it
 COMPILE_TIMEOUT_ENV = "PIPELINE_CC_TIMEOUT"
 TIMEOUT_MARGIN = 3.0  # a large build's timeout over its estimate
+COMPILE_WAIT_SECONDS = 120.0  # a build estimated past this runs only when long work is asked for
 STALE_SECONDS = 3600.0  # a build folder this old is a killed run's, whatever its process id says
 
 CHECKSUM_SUFFIX = ".sha256"  # NAME.so.sha256 beside each cached library: its SHA-256, hex
@@ -557,8 +558,16 @@ def build(recipe: Recipe, what: str, fallback: str, notice: str | None = None) -
     reason = retry or ("first use" if damage == "missing" else "the cached one was damaged")
     # the warnings' name as the notice's: "the compiled SUMT stage (6 joints)" -> "the SUMT stage for 6 joints"
     label = notice or re.sub(r" \((\d+ joints?)\)$", r" for \1", what.replace("the compiled ", "the ", 1))
-    # a compile estimated beyond the bound needs --long: said before it starts, never a silent wait
-    check_wait(f"compiling {label}", compile_seconds(recipe), f"{source_bytes(recipe) / 1e6:.2g} MB of C, cached after")
+    # a compile estimated beyond the bound is asked for (--long), never waited on in silence:
+    # without it the fallback runs at once (a 30-joint chain: a 267 s compile, or 13 s in the VM)
+    estimate = compile_seconds(recipe)
+    if estimate > COMPILE_WAIT_SECONDS and not long_allowed():
+        warn_once(
+            f"building {what} would take about {duration(estimate)} ({source_bytes(recipe) / 1e6:.2g} MB of C), more "
+            f"than the {duration(COMPILE_WAIT_SECONDS)} a command compiles without asking: not built; {fallback} "
+            "(pass --long, or set PIPELINE_LONG=1, to build it once, cached for later runs)"
+        )
+        return None
     _announce(recipe, label, lib_path, reason)
     try:
         _compile_library(cc, recipe, lib_path)

@@ -233,19 +233,19 @@ def test_a_damaged_cache_entry_is_rebuilt_with_one_warning(kind, cache, tmp_path
 
 
 def test_a_compile_estimated_beyond_the_bound_needs_long(cache, tmp_path, monkeypatch):
-    """A first compile estimated past LONG_WAIT_SECONDS is refused in one line with its estimate,
-    before the compiler runs (nothing cached, nothing remembered as failed); with long work asked
-    for it is built; and the timeout a large build gets is its estimate's multiple."""
-    from pipeline.errors import InputError
+    """A first compile estimated past COMPILE_WAIT_SECONDS is not started unless long work is
+    asked for: one warning with the estimate, the fallback at once (nothing cached, nothing
+    remembered as failed, so a later --long builds it); with long work asked for it is built,
+    and a large build's timeout is its estimate's multiple."""
     from pipeline.util import waits
 
     recipe = _recipe(tmp_path)
     monkeypatch.setattr(native, "compile_seconds", lambda r: 1500.0)
     monkeypatch.delenv(waits.LONG_ENV, raising=False)
-    with pytest.raises(InputError) as err:
-        native.load(recipe, "the test library", "the fallback runs")
-    said = str(err.value)
-    assert said.startswith("compiling the test library: about 25 min (") and "pass --long" in said
+    lib, said = _load(recipe)
+    assert lib is None and len(said) == 1
+    assert said[0].startswith("building the test library would take about 25 min (")
+    assert "not built; the fallback runs (pass --long" in said[0]
     assert not any(cache.glob("*.so")) and not any(cache.glob("*.failed"))
     assert native.compile_timeout(recipe) == native.TIMEOUT_MARGIN * 1500.0
     monkeypatch.setenv(waits.LONG_ENV, "1")
