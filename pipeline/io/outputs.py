@@ -143,20 +143,27 @@ def write(
     if unknown:
         raise ValueError(f"unknown writer {', '.join(unknown)}: expected one of {', '.join(WRITERS)}")
     out_dir = Path(out_dir)
+    created = not out_dir.exists()  # a refused write removes the folder it made (left empty)
     written: list[Path] = []
-    with fileio.all_or_nothing() as stage:
-        try:
-            for kind in kinds:
-                written.extend(WRITERS[kind].write(out_dir, stem, robot, trajectories, metadata))
-        except BaseException:
-            # a registered writer that wrote its file itself, not through atomic_path: removed as
-            # before (a staged path is not in place yet, and may be an earlier run's file)
-            staged = stage.targets
-            for p in written:
-                if Path(os.path.realpath(p)) not in staged:
-                    with contextlib.suppress(fileio.OutputError):  # the first failure is the one to report
-                        fileio.remove(p)
-            raise
+    try:
+        with fileio.all_or_nothing() as stage:
+            try:
+                for kind in kinds:
+                    written.extend(WRITERS[kind].write(out_dir, stem, robot, trajectories, metadata))
+            except BaseException:
+                # a registered writer that wrote its file itself, not through atomic_path: removed as
+                # before (a staged path is not in place yet, and may be an earlier run's file)
+                staged = stage.targets
+                for p in written:
+                    if Path(os.path.realpath(p)) not in staged:
+                        with contextlib.suppress(fileio.OutputError):  # the first failure is the one to report
+                            fileio.remove(p)
+                raise
+    except BaseException:
+        if created:  # the folder this write made, empty again: nothing of the refused write is left
+            with contextlib.suppress(OSError):
+                out_dir.rmdir()
+        raise
     return written
 
 

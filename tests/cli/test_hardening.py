@@ -601,3 +601,29 @@ def test_a_fifo_where_an_output_goes_is_refused_before_any_work(tmp_path, capsys
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and err[0].startswith("error: ") and str(fifo) in err[0], err
     assert stat.S_ISFIFO(os.stat(fifo).st_mode) and sorted(out.iterdir()) == [fifo]
+
+
+def test_a_refused_write_removes_the_folder_it_made(logged, tmp_path, monkeypatch):
+    """An experiment's files refused on a full disk (the .rrd's room checked first) leave nothing:
+    not the .mcap written before it, nor the --out folder the write created."""
+    import shutil
+
+    from pipeline.io import outputs
+
+    robot, trajs = logged
+    real = shutil.disk_usage
+
+    def room(path):
+        usage = real(tmp_path)
+        return usage._replace(free=1024) if "out" in str(path) else usage
+
+    monkeypatch.setattr(fileio.shutil, "disk_usage", room)
+    out = tmp_path / "out"
+    with pytest.raises(InputError):
+        outputs.write(out, "x", robot, trajs, {}, outputs.RECORDINGS)
+    assert not out.exists() and list(tmp_path.iterdir()) == []
+    kept = tmp_path / "kept"
+    kept.mkdir()  # a folder that was there stays, empty
+    with pytest.raises(InputError):
+        outputs.write(kept / "out", "x", robot, trajs, {}, outputs.RECORDINGS)
+    assert kept.is_dir() and list(kept.iterdir()) == []
