@@ -477,3 +477,30 @@ def test_a_link_without_inertial_and_a_collada_collision_mesh_is_refused(tmp_pat
     urdf.write_text(text.replace("<visual>", "<collision>").replace("</visual>", "</collision>"))
     with pytest.raises(InputError, match=r"link 'arm' has no <inertial> and its collision mesh 'box.dae'"):
         load_robot(urdf)
+
+
+def test_mujoco_s_own_warnings_are_notes_or_dropped_with_the_error(tmp_path):
+    """MuJoCo's parser and compiler warn through dm_control's absl logger; a load keeps them as
+    notes (a URDF joint of zero range: MuJoCo ignores the limit, and says so) and a refused load
+    prints its one error line only (a NaN range: before, an absl WARNING line came first)."""
+    import subprocess
+    import sys
+
+    urdf = tmp_path / "zero.urdf"
+    urdf.write_text(
+        '<robot name="z"><link name="base"/><link name="l1"><inertial><mass value="1"/>'
+        '<inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>'
+        '<joint name="j1" type="revolute"><parent link="base"/><child link="l1"/><axis xyz="0 0 1"/>'
+        '<limit lower="0" upper="0" effort="10" velocity="1"/></joint></robot>'
+    )
+    robot = load_robot(urdf)
+    assert "MuJoCo: joint 'j1' has equal lower and upper limits, limit ignored" in robot.notes
+    xml = tmp_path / "nan.xml"
+    xml.write_text(
+        '<mujoco><worldbody><body><joint name="j" range="nan 30"/><geom size="0.1"/></body></worldbody></mujoco>'
+    )
+    task = tmp_path / "task.toml"
+    task.write_text(f'model = "{xml}"\n[boundary]\nq0 = [0.0]\nqT = [10.0]\n[program]\nT = 1.0\n')
+    proc = subprocess.run([sys.executable, "-m", "pipeline", "solve", str(task)], capture_output=True, text=True)
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2 and len(lines) == 1 and lines[0].startswith("error: ") and "NaN" in lines[0], lines
