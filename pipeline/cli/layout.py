@@ -149,7 +149,7 @@ def run(args: argparse.Namespace) -> int:
     exp = prepare(task)
     if not args.scheduler and args.workers != 0:
         common.say(
-            f"layout: starting a LocalCluster of {args.workers or 'one worker per core, '} single-threaded workers"
+            f"layout: starting a LocalCluster of {args.workers or 'one worker per core,'} single-threaded workers"
         )
     with runner.open_client(args.workers, args.scheduler) as client:
         _check_duration(study, exp, client)

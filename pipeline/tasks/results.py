@@ -44,6 +44,8 @@ class SavedResult:
     converged: bool
     status: str
     payload: Any = None  # as saved (a dict or None); absent in results saved before payloads: MISSING
+    objective: str | None = None  # the saved objective's name and value, where the file has them
+    objective_value: float | None = None
 
 
 def model_digest(path: str | Path) -> str:
@@ -155,6 +157,11 @@ def load_result(path: str | Path, model: Path, joints: tuple[str, ...]) -> Saved
     weights = np.array(
         [[_number(path, f"weights[{i}][{j}]", v) for j, v in enumerate(r)] for i, r in enumerate(rows)], dtype=float
     ).reshape(n, m)
+    objective = saved.get("objective")
+    if objective is not None and not isinstance(objective, str):
+        raise InputError(f"{path}: objective: expected an objective's name, got {quote(objective)}")
+    value = saved.get("objective_value")
+    value = None if value is None else _number(path, "objective_value", value)
     return SavedResult(
         path,
         weights,
@@ -164,7 +171,38 @@ def load_result(path: str | Path, model: Path, joints: tuple[str, ...]) -> Saved
         saved["converged"],
         saved["status"],
         saved.get("payload", MISSING),
+        objective,
+        value,
     )
+
+
+VALUE_RTOL = 1e-4  # a saved value and the one its own motion gives: the same within this
+
+
+def _check_saved_value(saved: SavedResult, spec, exp: Experiment) -> None:
+    """The saved objective value is the one the saved motion (weights, family, base, T) has: a
+    file whose fields were changed apart (a half-cosine result relabelled cubic, replayed on a
+    cubic task: a different motion, effort 1446.8 where the file says 1494.3) is refused."""
+    from pipeline.problem.objectives import OBJECTIVES
+    from pipeline.solvers.result import objective_value
+
+    if saved.objective is None or saved.objective_value is None or not saved.converged:
+        return
+    if saved.objective not in OBJECTIVES:
+        raise InputError(f"{saved.path}: objective: unknown objective {quote(saved.objective)}")
+    if saved.objective == "time":
+        value = saved.T
+    else:
+        try:
+            value = objective_value(spec, exp.dynamics, saved.weights, saved.T, objective=saved.objective)
+        except InputError:  # an objective this task cannot evaluate (no drive data): not checked
+            return
+    if abs(value - saved.objective_value) > VALUE_RTOL * max(abs(value), abs(saved.objective_value), 1e-12):
+        raise InputError(
+            f"{saved.path}: objective_value: {saved.objective_value:.10g} saved, but its own motion "
+            f"({saved.base} base, {saved.terms} weights, T = {saved.T:g} s) gives {value:.10g} on the task's model: "
+            "the file does not describe one motion"
+        )
 
 
 def saved_program(saved: SavedResult, exp: Experiment) -> ProgramResult:
@@ -193,6 +231,7 @@ def saved_program(saved: SavedResult, exp: Experiment) -> ProgramResult:
     spec = replace(
         exp.spec, terms=saved.terms, base=saved.base, n_terms=saved.weights.shape[1], T=saved.T, free_T=False
     )
+    _check_saved_value(saved, spec, exp)
     return ProgramResult(
         spec=spec,
         status=SolveStatus(saved.status),

@@ -554,7 +554,7 @@ def build(recipe: Recipe, what: str, fallback: str, notice: str | None = None) -
             )
             return None
     if damage != "missing":
-        warn_once(f"the cached {what} {lib_path} was damaged ({damage}): rebuilt")
+        warn_once(f"the cached {what.removeprefix('the ')} {lib_path} was damaged ({damage}): rebuilt")
     reason = retry or ("first use" if damage == "missing" else "the cached one was damaged")
     # the warnings' name as the notice's: "the compiled SUMT stage (6 joints)" -> "the SUMT stage for 6 joints"
     label = notice or re.sub(r" \((\d+ joints?)\)$", r" for \1", what.replace("the compiled ", "the ", 1))

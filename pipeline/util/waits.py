@@ -39,7 +39,10 @@ def check_wait(what: str, seconds: float, how: str = "") -> None:
     if seconds <= LONG_WAIT_SECONDS or long_allowed():
         return
     detail = f" ({how})" if how else ""
+    shown = duration(seconds)
+    if shown == duration(LONG_WAIT_SECONDS):  # "about 10 min, more than the 10 min" says nothing
+        shown = f"{seconds / 60:.1f} min"
     raise InputError(
-        f"{what}: about {duration(seconds)}{detail}, more than the {duration(LONG_WAIT_SECONDS)} a command "
+        f"{what}: about {shown}{detail}, more than the {duration(LONG_WAIT_SECONDS)} a command "
         f"starts without asking; pass --long (or set {LONG_ENV}=1) to run it"
     )

@@ -482,7 +482,11 @@ def test_a_mesh_refinement_that_does_not_settle_says_by_how_much(capsys, monkeyp
     cap = capsys.readouterr()
     assert "mesh        N=5" in cap.out and "converged   False" in cap.out
     (line,) = _errors(cap.err)
-    assert re.search(r"relative change .* \(N = 7 and 9\) is [0-9.e-]+, above the tolerance 1e-06", line), line
+    assert re.search(
+        r"between N = 7 and 9 the value changes by [0-9.e-]+ \(relative\), an estimated error of [0-9.e-]+ by the "
+        r"order the meshes show, [0-9.]+, above the tolerance 1e-05",
+        line,
+    ), line
 
 
 def test_an_export_of_a_motion_that_did_not_converge_says_why(tmp_path, capsys, monkeypatch):

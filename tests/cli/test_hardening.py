@@ -285,7 +285,6 @@ def test_verifiers_accept_whole_files(logged, tmp_path):
 
 def test_an_rrd_without_room_on_its_disk_is_refused_before_it_is_written(logged, tmp_path, monkeypatch):
     # the Rerun SDK blocks for ever on a full disk (below): the room is checked first
-    import shutil
 
     from pipeline.io import rerun_log
 
@@ -566,8 +565,7 @@ def test_an_rrd_on_a_disk_that_fills_ends_in_one_line(tmp_path):
             lines = [x for x in proc.stderr.strip().splitlines() if not x.startswith("simulate: rk4, dt = ")]
             assert proc.returncode == 2 and len(lines) == 1, proc.stderr
             assert lines[0].startswith(f"error: {out / 'task_a.rrd'}: cannot be written"), proc.stderr
-            assert not (out / "task_a.rrd").exists() and not list(out.glob(".*.part"))
-            shutil.rmtree(out)
+            assert not out.exists()  # nothing of the refused write: not even the folder it made
             (mnt / "filler").unlink()
     finally:
         subprocess.run(["umount", str(mnt)], capture_output=True)
@@ -606,7 +604,6 @@ def test_a_fifo_where_an_output_goes_is_refused_before_any_work(tmp_path, capsys
 def test_a_refused_write_removes_the_folder_it_made(logged, tmp_path, monkeypatch):
     """An experiment's files refused on a full disk (the .rrd's room checked first) leave nothing:
     not the .mcap written before it, nor the --out folder the write created."""
-    import shutil
 
     from pipeline.io import outputs
 
@@ -627,3 +624,24 @@ def test_a_refused_write_removes_the_folder_it_made(logged, tmp_path, monkeypatc
     with pytest.raises(InputError):
         outputs.write(kept / "out", "x", robot, trajs, {}, outputs.RECORDINGS)
     assert kept.is_dir() and list(kept.iterdir()) == []
+
+
+def test_a_result_relabelled_to_the_task_s_base_is_refused_by_its_own_value(tmp_path, capsys):
+    """A half-cosine result relabelled ``cubic`` and replayed on a cubic copy of its task: the
+    fields agree with the task, the motion is another (effort 1446.8 where the file says 1494.3);
+    its saved value, recomputed from its own motion, gives it away."""
+    from pipeline.cli import main
+
+    assert main(["solve", str(TASKS / "task_a.toml"), "--json"]) == 0
+    saved = json.loads(capsys.readouterr().out)
+    saved["base"] = "cubic"
+    result = tmp_path / "relabelled.json"
+    result.write_text(json.dumps(saved))
+    task = tmp_path / "task_a_cubic.toml"
+    text = (TASKS / "task_a.toml").read_text().replace('base = "half-cosine"', 'base = "cubic"')
+    task.write_text(text.replace('"../models/arm2r.xml"', f'"{ROOT / "models" / "arm2r.xml"}"'))
+    for argv in (["simulate", str(task), "--result", str(result)], ["export", str(result), "--task", str(task)]):
+        assert main([*argv, "--out", str(tmp_path / "out.csv")] if argv[0] == "export" else argv) == 2
+        (line,) = capsys.readouterr().err.strip().splitlines()[-1:]
+        assert "objective_value: 1494.31" in line and "the file does not describe one motion" in line, line
+    assert not (tmp_path / "out.csv").exists()
