@@ -645,3 +645,19 @@ def test_a_result_relabelled_to_the_task_s_base_is_refused_by_its_own_value(tmp_
         (line,) = capsys.readouterr().err.strip().splitlines()[-1:]
         assert "objective_value: 1494.31" in line and "the file does not describe one motion" in line, line
     assert not (tmp_path / "out.csv").exists()
+
+
+def test_a_bench_estimated_beyond_the_bound_needs_long(capsys, monkeypatch):
+    """A benchmark estimated past the bound is refused in one line with its estimate before any
+    solve; with --long it would start (the estimate is the bench's own, here made long)."""
+    from pipeline import bench
+    from pipeline.bench.estimate import Estimate
+    from pipeline.cli import main
+    from pipeline.util import waits
+
+    monkeypatch.delenv(waits.LONG_ENV, raising=False)
+    monkeypatch.setattr(bench, "estimate", lambda *a, **k: Estimate(5000.0, 1, 1, 0, 0, False))
+    monkeypatch.setattr(bench, "run", lambda *a, **k: pytest.fail("the bench ran"))
+    assert main(["bench", "--task", str(TASKS / "task_a.toml"), "--no-layout"]) == 2
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert line.startswith("error: bench: about 1 h 23 min (") and "pass --long" in line
