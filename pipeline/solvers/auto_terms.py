@@ -34,10 +34,13 @@ def solve_auto(
     engine: str,
     t_start: float,
     log: Callable[[str], None] | None = None,
+    refusal: Callable[[ProgramSpec], str | None] | None = None,
 ) -> ProgramResult:
     """``n_terms = "auto"``: solves with the family's growing term counts, each warm from the
     last, until the estimated error of the last optimum (:func:`terms_error_estimate`) is at
-    most ``spec.terms_rtol`` (see :func:`solve`)."""
+    most ``spec.terms_rtol`` (see :func:`solve`). ``refusal``: why a count would be refused
+    before it starts (its memory beyond the budget), or None: the counts stop before it, with
+    the last result and ``terms_not_settled``, rather than end in that error."""
     fam = family_of(spec.terms, spec.base)
     m = fam.first_terms
     T_first = spec.T if T0 is None else float(T0)
@@ -103,6 +106,11 @@ def solve_auto(
                     f"would take about {predicted:.0f} s more, past the {spec.terms_seconds:g} s allowed "
                     f"(terms_seconds, --terms-seconds; or fix n_terms)"
                 )
+                break
+            why = refusal(replace(spec, n_terms=m_next)) if refusal is not None else None
+            if why is not None:  # the next count cannot run here: the last result, and why
+                status = SolveStatus.TERMS_NOT_SETTLED
+                message = f"automatic terms stopped at {m} per joint, {said} (asked {spec.terms_rtol:g}): {why}"
                 break
         c_start = fam.refined(r.weights, m_next)
         T_start = _next_T_start(spec, r.T, T_start)

@@ -87,7 +87,7 @@ def solve(
     t_start = time.perf_counter()
     if spec.auto_terms:
         with blas_threads(spec.boundary.n * family_of(spec.terms, spec.base).first_terms + 2):
-            return solve_auto(solve, spec, dyn, c0, T0, options, engine, t_start, log)
+            return solve_auto(solve, spec, dyn, c0, T0, options, engine, t_start, log, _refusal)
     with blas_threads(spec.boundary.n * spec.n_terms + 2):
         return _solve(spec, dyn, c0, T0, options, engine, t_start)
 
@@ -141,6 +141,15 @@ def _first_problem(spec: ProgramSpec, dyn, c0, T0, engine: str) -> None:
             NLP(run_spec, dyn, extra, None, terms=terms)
     except InputError:
         return
+
+
+def _refusal(spec: ProgramSpec) -> str | None:
+    """Why a solve of ``spec`` would be refused before it starts (its memory), or None."""
+    try:
+        budget.check(memory_need(spec))
+    except InputError as exc:
+        return str(exc)
+    return None
 
 
 def memory_need(spec: ProgramSpec) -> budget.Need:

@@ -15,6 +15,7 @@ from pipeline.problem.spec import AUTO_TERMS_RTOL, DEFAULT_TERMS, Bounds, Progra
 from pipeline.problem.terms.limits import BOUND_EXCHANGE_RTOL
 from pipeline.ritz.expansion import FAMILIES
 from pipeline.solvers import auto_terms, driver, result
+from pipeline.status import SolveStatus
 from pipeline.tasks.experiment import prepare
 
 
@@ -227,3 +228,17 @@ def test_a_slowly_converging_sequence_is_not_reported_as_settled():
     values = list(1.0 + errors)
     assert est(values) == pytest.approx(errors[-1] / values[-1], rel=1e-9)
     assert est([1.0, 1.1, 1.3]) == math.inf
+
+
+def test_automatic_terms_stop_before_a_count_beyond_the_memory_budget(a_prime, monkeypatch):
+    """The next count's memory beyond the budget ends the sequence with the last result and
+    ``terms_not_settled`` saying why (B-splines on the PUMA reached 511 terms, 11.7 GiB, and the
+    whole solve ended in that error, its 255-term result lost)."""
+    from pipeline.solvers import driver as drv
+
+    monkeypatch.setattr(drv, "_refusal", lambda spec: "needs about 99 GiB" if spec.n_terms > 16 else None)
+    spec = replace(a_prime.spec, terms="legendre", base="cubic", n_terms="auto", terms_rtol=1e-14)
+    r = drv.solve(spec, a_prime.dynamics)
+    assert r.status is SolveStatus.TERMS_NOT_SETTLED and r.spec.n_terms == 16
+    assert r.message.startswith("automatic terms stopped at 16 per joint") and r.message.endswith("needs about 99 GiB")
+    assert [h["n_terms"] for h in r.extra["terms_history"]] == [8, 16]
