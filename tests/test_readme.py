@@ -32,6 +32,23 @@ def _task_example() -> str:
     return blocks[0][1]
 
 
+def _cycle_example() -> str:
+    """The ```toml block of the "Work cycles" section."""
+    section = README[README.index("## Work cycles") :]
+    section = section[: section.index("\n## ", 1)]
+    (block,) = _fenced(section, "toml")
+    return block[1]
+
+
+def test_the_cycle_example_is_a_cycle(tmp_path):
+    from pipeline.tasks.cycle import read_cycle
+
+    path = tmp_path / "cycle.toml"
+    path.write_text(_cycle_example().replace('"../models/arm2r.xml"', f'"{ROOT / "models" / "arm2r.xml"}"'))
+    task, stations, legs = read_cycle(path)
+    assert len(stations) == 3 and [leg["T"] for leg in legs] == [0.6, 0.5] and legs[0]["payload"].mass == 1.0
+
+
 def test_the_marked_python_blocks_run(monkeypatch):
     blocks = _tested_blocks()
     assert blocks, f"no ```python block follows {MARKER} in README.md"
@@ -78,12 +95,12 @@ def test_every_task_file_key_is_in_the_example():
     from pipeline.problem.actuators import FIELDS
     from pipeline.tasks.schema import FREE_TABLES, LIMIT_KINDS, SCHEMA
 
-    text = _task_example()
+    text = _task_example() + "\n" + _cycle_example()
     lines = text.splitlines()
     tables = {None: []}
     current = None
     for line in lines:
-        head = re.match(r"^\[(\w+)\]", line)
+        head = re.match(r"^\[\[?(\w+)\]\]?", line)  # [table] and [[array of tables]]
         if head:
             current = head.group(1)
             tables.setdefault(current, [])

@@ -32,7 +32,7 @@ if TYPE_CHECKING:
 
 COMMAND_GROUP = "pipeline.commands"
 # the library's commands (modules of this package), in the order `pipeline --help` lists them
-BUILTIN = ("solve", "simulate", "standard", "collocate", "export", "retime", "bench", "layout")
+BUILTIN = ("solve", "simulate", "standard", "collocate", "export", "retime", "cycle", "bench", "layout")
 
 
 def command_entry_points() -> dict[str, EntryPoint]:

@@ -108,7 +108,7 @@ class Task:
 
 
 # tables checked elsewhere: against the model (frozen, limits, actuators) or by the layout study
-FREE_TABLES = ("frozen", "limits", "actuators", "layout")
+FREE_TABLES = ("frozen", "limits", "actuators", "layout", "stations", "legs")  # cycles: pipeline.tasks.cycle
 LIMIT_KINDS = ("position", "velocity", "acceleration", "torque", "jerk")
 LIMIT_UNITS = "degrees, deg/s, deg/s^2, deg/s^3 for hinges; m, m/s, m/s^2, m/s^3 for slides; N m or N for torques"
 
@@ -277,6 +277,10 @@ def load_task(path: str | Path) -> Task:
     except ValueError as exc:  # tomllib's own: an integer of more than 4300 digits
         raise InputError(f"{path}: not a readable TOML file: {one_line(exc)}") from None
 
+    if "stations" in raw and "boundary" in raw:
+        raise InputError(f"{path}: [boundary] and [[stations]]: a cycle's stations are its boundary; give one")
+    if "stations" in raw:
+        raw = {**raw, "boundary": _first_leg(path, raw["stations"])}
     values: dict[str | None, dict[str, Any]] = {}
     for table, keys in SCHEMA.items():
         src = raw if table is None else raw.get(table, {})
@@ -290,7 +294,9 @@ def load_task(path: str | Path) -> Task:
             where = f"[{table}] " if table else ""
             raise InputError(f"{path}: {where}{one_line(unknown[0])}: unknown key (expected one of {', '.join(keys)})")
         if table is None:
-            missing_tables = [t for t in ("boundary", "program") if t not in raw]
+            # a cycle ([[stations]]) has its stations instead: its first leg stands for the task
+            needed = ("program",) if "stations" in raw else ("boundary", "program")
+            missing_tables = [t for t in needed if t not in raw]
             if missing_tables:
                 raise InputError(f"{path}: [{missing_tables[0]}]: missing table")
         got: dict[str, Any] = {}
@@ -375,6 +381,13 @@ def load_task(path: str | Path) -> Task:
     )
     validate_program(task)
     return task
+
+
+def _first_leg(path: Path, stations: Any) -> dict[str, Any]:
+    """A cycle's first leg as [boundary] (the cycle: :mod:`pipeline.tasks.cycle`)."""
+    if not isinstance(stations, list) or len(stations) < 2 or not all("q" in s for s in stations[:2]):
+        raise InputError(f"{path}: [[stations]]: a cycle needs at least two stations, each a table with q = [...]")
+    return {"q0": stations[0]["q"], "qT": stations[1]["q"]}
 
 
 def _check_actuator_numbers(path: Path, table: Any) -> None:

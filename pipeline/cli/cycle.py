@@ -1,0 +1,139 @@
+"""``cycle``: a work cycle through a task's stations, each leg's optimal motion, and the whole
+cycle sampled as one trajectory (:mod:`pipeline.tasks.cycle`)."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+from pipeline.cli import common
+from pipeline.errors import InputError
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "cycle",
+        help="solve a work cycle through a task's [[stations]] (each leg at rest at its stations)",
+        description="Solve every leg of a task's cycle ([[stations]], [[legs]] with T and payload) for the "
+        "task's objective, report the cycle's objective (the legs' sum) and time (the legs' and the dwells'), "
+        "and with --out write the whole cycle as one trajectory (csv, npz or json, SI units).",
+    )
+    p.add_argument("task", help="task file (TOML) with [[stations]]")
+    p.add_argument("--out", metavar="FILE", help="write the cycle's trajectory (.csv, .npz or .json)")
+    p.add_argument("--rate", type=common.finite_float, metavar="HZ", help="samples per second of --out (default 1000)")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from pipeline.cli.solve import result_record
+    from pipeline.io.export import DEFAULT_RATE, resolve_format, write_samples
+    from pipeline.tasks import bindings
+    from pipeline.tasks.cycle import prepare_cycle
+
+    out = common.check_out_file("--out", args.out)
+    if out is not None and resolve_format(out, None) == "joint-trajectory":
+        raise InputError("--out: a cycle is written as csv, npz or json")
+    rate = DEFAULT_RATE if args.rate is None else args.rate
+    if not rate > 0:
+        raise InputError(f"--rate: must be > 0, got {rate}")
+    cycle = prepare_cycle(Path(args.task))
+    results, legs = [], []
+    for leg in cycle.legs:
+        common.say(f"cycle: leg {leg.index} of {len(cycle.legs)} (T = {leg.T:g} s)")
+        r, _ = bindings.solve_experiment(leg.experiment, log=common.say)
+        if r is None:
+            raise InputError(f"[[legs]] {leg.index}: no start of its multi-start converged")
+        results.append(r)
+        legs.append({"leg": leg.index, **result_record(leg.experiment, r)})
+    failed = [(leg, r) for leg, r in zip(cycle.legs, results, strict=True) if not r.converged]
+    total = sum(r.objective_value for r in results)
+    cycle_time = sum(r.T for r in results) + cycle.dwell
+    record = {
+        "task": cycle.task.name,
+        "objective": cycle.task.program.objective,
+        "objective_value": total if math.isfinite(total) else None,
+        "cycle_time": cycle_time,
+        "dwell": [s.dwell for s in cycle.stations],
+        "converged": not failed,
+        "legs": legs,
+    }
+    if out is not None:
+        samples, bounds = cycle_samples(cycle, results, rate)
+        record["files"] = [str(write_samples(out, samples, None, {"cycle": record["task"], "legs": bounds}))]
+        record["leg_times"] = bounds
+    if args.json:
+        common.print_json(record)
+    else:
+        print(f"cycle     {cycle.task.name} ({args.task}): {len(cycle.stations)} stations, {len(cycle.legs)} legs")
+        for leg, r in zip(cycle.legs, results, strict=True):
+            load = f", payload {leg.payload.describe()}" if leg.payload is not None else ""
+            print(
+                f"  leg {leg.index}: T {r.T:.5f} s, {r.spec.objective} {r.objective_value:.6f}, {r.status.value}"
+                f" ({r.spec.n_terms} terms){load}"
+            )
+        print(f"objective {record['objective']}: {total:.6f} (the legs' sum)")
+        print(f"time      {cycle_time:.5f} s (the legs' {sum(r.T for r in results):.5f} s and dwells)")
+        for f in record.get("files", []):
+            print(f"wrote     {f}")
+    if failed:
+        leg, r = failed[0]
+        print(f"error: leg {leg.index} did not converge: {r.status.value}; {r.message}".rstrip("; "), file=sys.stderr)
+        return common.EXIT_NOT_CONVERGED
+    return common.EXIT_OK
+
+
+def cycle_samples(cycle, results: list, rate: float):
+    """The whole cycle at ``rate``: each leg's motion with its own dynamics (its payload), and at
+    each station its dwell held at rest (the torques that hold it, the payload of the leg that
+    leaves, or arrives at the last); one time axis, each station's time once."""
+    import numpy as np
+
+    from pipeline.io.export import Samples, sample_motion, sample_times
+
+    robot = cycle.legs[0].experiment.robot
+    parts: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+    bounds: list[dict] = []
+    t0 = 0.0
+
+    for k, (leg, r) in enumerate(zip(cycle.legs, results, strict=True)):
+        exp = leg.experiment
+        start = cycle.stations[k]
+        q_station = exp.spec.boundary.q0
+        if start.dwell > 0:
+            t = sample_times(start.dwell, rate)
+            z = np.zeros((3, exp.robot.n, t.size))
+            z[0] = q_station[:, None]
+            tau = np.asarray(exp.dynamics.torque(z[0], z[1], z[2]), dtype=float)
+            parts.append((t0 + t, z[0].T, z[1].T, z[2].T, tau.T))
+            t0 += start.dwell
+        s = sample_motion(r.states, exp.dynamics, r.T, exp.robot, rate)
+        parts.append((t0 + s.time, s.position, s.velocity, s.acceleration, s.effort))
+        bounds.append({"leg": leg.index, "t_start": t0, "t_end": t0 + r.T})
+        t0 += r.T
+    last, leg = cycle.stations[-1], cycle.legs[-1]
+    if last.dwell > 0:
+        exp = leg.experiment
+        t = sample_times(last.dwell, rate)
+        z = np.zeros((3, exp.robot.n, t.size))
+        z[0] = exp.spec.boundary.qT[:, None]
+        tau = np.asarray(exp.dynamics.torque(z[0], z[1], z[2]), dtype=float)
+        parts.append((t0 + t, z[0].T, z[1].T, z[2].T, tau.T))
+    # each segment's first sample is the previous one's last time: kept once (the later one)
+    keep = [np.ones(p[0].size, dtype=bool) for p in parts]
+    for k in range(1, len(parts)):
+        keep[k - 1][-1] = not math.isclose(parts[k - 1][0][-1], parts[k][0][0], abs_tol=1e-12)
+    cols = [np.concatenate([p[c][m] for p, m in zip(parts, keep, strict=True)]) for c in range(5)]
+    samples = Samples(
+        time=cols[0],
+        position=cols[1],
+        velocity=cols[2],
+        acceleration=cols[3],
+        effort=cols[4],
+        joint_names=robot.joint_names,
+        joint_kinds=robot.joint_kinds,
+        rate_hz=rate,
+    )
+    return samples, bounds
