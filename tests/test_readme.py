@@ -45,7 +45,7 @@ def test_the_cycle_example_is_a_cycle(tmp_path):
 
     path = tmp_path / "cycle.toml"
     path.write_text(_cycle_example().replace('"../models/arm2r.xml"', f'"{ROOT / "models" / "arm2r.xml"}"'))
-    task, stations, legs = read_cycle(path)
+    _task, stations, legs = read_cycle(path)
     assert len(stations) == 3 and [leg["T"] for leg in legs] == [0.6, 0.5] and legs[0]["payload"].mass == 1.0
 
 
