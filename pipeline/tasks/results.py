@@ -176,7 +176,10 @@ def load_result(path: str | Path, model: Path, joints: tuple[str, ...]) -> Saved
     )
 
 
-VALUE_RTOL = 1e-4  # a saved value and the one its own motion gives: the same within this
+# a saved value and the one its own motion gives: the same within this (the solver's rule and the
+# independent one differ by up to 1.2e-3 on the arms with dry friction, whose tanh the solver's
+# windows resolve: TIAGo 142.029 against 142.195; a relabelled base differs by 3 %)
+VALUE_RTOL = 1e-2
 
 
 def _check_saved_value(saved: SavedResult, spec, exp: Experiment) -> None:

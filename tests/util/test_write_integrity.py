@@ -302,7 +302,7 @@ def test_a_refused_rrd_leaves_an_earlier_runs_files_as_they_were(tmp_path, monke
     fresh = tmp_path / "fresh"
     with pytest.raises(InputError):
         outputs.write(fresh, "x", robot, trajs, {"task": "later"})
-    assert list(fresh.iterdir()) == []
+    assert not fresh.exists()  # nothing, not even the folder the refused write made
 
 
 def test_simulate_refused_at_its_rrd_writes_nothing_and_keeps_the_earlier_run(tmp_path, monkeypatch, capsys):
@@ -322,7 +322,7 @@ def test_simulate_refused_at_its_rrd_writes_nothing_and_keeps_the_earlier_run(tm
     fresh = tmp_path / "fresh"
     assert main(["simulate", str(TASK), "--out", str(fresh)]) == 2
     capsys.readouterr()
-    assert list(fresh.iterdir()) == []
+    assert not fresh.exists()  # nothing, not even the folder the refused write made
 
 
 RESULTS = (".parquet", ".png", ".rrd", "summary.json")  # a layout study's results (beside its chunks)
