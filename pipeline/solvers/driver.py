@@ -295,7 +295,9 @@ def _solve(spec, dyn, c0, T0, options, engine, t_start) -> ProgramResult:
     c, T, _e = nlp.split(res.x)
     # an integral on a rule that settled (and the least time): exactly what was minimised; abs
     # and peak: re-evaluated (|tau| on panels split at its kinks, the peak between nodes)
-    exact = all(t.exact_value for t in terms if t.objective)
+    # with dry friction the rule's value is off by up to 1e-3 (its windows settle the optimum, not
+    # the value to 1e-8): re-evaluated on friction's fine panels
+    exact = all(t.exact_value for t in terms if t.objective) and not windowed
     value = float(res.f) if exact else objective_value(run_spec, dyn, c, T)
     status = res.status if not res.converged else check
     extra_info = dict(reports)

@@ -20,6 +20,10 @@ if TYPE_CHECKING:  # keeps this module (and task files) free of MuJoCo imports
 
 
 VALUE_NODES = 96  # Gauss-Legendre nodes (at least) for the accurate value of an integral objective
+# dry friction's tanh (0.05 rad/s wide) turns a torque over within milliseconds of each reversal:
+# a composite rule of this many panels (and the elements' edges) resolves it (TIAGo's effort:
+# 142.14754 on 200, 1000 and 4000 panels; 142.195 on one 96-node rule, 142.029 on the solver's)
+FRICTION_PANELS = 256
 
 
 @dataclass
@@ -128,6 +132,10 @@ def objective_value(
         return states(spec, weights, T, t)
 
     edges = spec.expansion().breakpoints()
+    if np.any(getattr(dyn, "coulomb", 0.0)):  # dry friction: panels fine enough for its reversals
+        grid = np.linspace(0.0, T, FRICTION_PANELS + 1)
+        panels = np.union1d(grid, T * np.asarray(edges)) if edges is not None else grid
+        return term.value(motion, dyn, T, panels, objectives.NODES_PER_PANEL)
     if edges is not None:  # piecewise polynomials: a Gauss-Legendre panel on every element
         return term.value(motion, dyn, T, T * edges, objectives.NODES_PER_PANEL)
     return term.value(motion, dyn, T, np.array([0.0, T]), max(auto_nodes(spec, term.fixed_nodes), VALUE_NODES))

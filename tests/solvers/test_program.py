@@ -211,3 +211,34 @@ def test_compiled_stage_equals_the_sumt_path(task, terms, m):
     assert fast.converged and slow.converged
     assert fast.objective_value == pytest.approx(slow.objective_value, rel=1e-10)
     assert fast.weights == pytest.approx(slow.weights, abs=1e-6 * (1 + np.max(np.abs(slow.weights))))
+
+
+def test_the_value_reported_with_dry_friction_is_the_motion_s_own(tmp_path):
+    """Dry friction's tanh turns a joint's torque over within milliseconds of a reversal; the
+    solver's windowed rule settles the optimum, not its value (TIAGo's effort was reported 8e-4
+    low). The value reported is the motion's on fine panels: here against 4000 panels of 8 nodes."""
+    import itertools
+
+    from conftest import ROOT
+
+    from pipeline.tasks.experiment import prepare
+
+    text = (ROOT / "models" / "arm2r.xml").read_text()
+    text = text.replace('frictionloss="0"', 'frictionloss="3"')
+    (tmp_path / "arm.xml").write_text(text)
+    task = tmp_path / "task.toml"
+    task.write_text(
+        f'model = "{tmp_path / "arm.xml"}"\n[boundary]\nq0 = [70.0, 210.0]\nqT = [45.0, 315.0]\n'
+        "[program]\nT = 0.6\nn_terms = 6\n"
+    )
+    exp = prepare(task)
+    assert np.any(exp.dynamics.coulomb)
+    r = driver.solve(exp.spec, exp.dynamics)
+    assert r.converged
+    x, w = np.polynomial.legendre.leggauss(8)
+    edges = np.linspace(0.0, r.T, 4001)
+    t = np.concatenate([0.5 * (b - a) * x + 0.5 * (a + b) for a, b in itertools.pairwise(edges)])
+    wt = np.concatenate([0.5 * (b - a) * w for a, b in itertools.pairwise(edges)])
+    z = r.states(t)
+    truth = float(np.sum(exp.dynamics.torque(z[0], z[1], z[2]) ** 2, axis=0) @ wt)
+    assert r.objective_value == pytest.approx(truth, rel=1e-8)
