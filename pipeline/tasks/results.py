@@ -176,9 +176,9 @@ def load_result(path: str | Path, model: Path, joints: tuple[str, ...]) -> Saved
     )
 
 
-# a saved value and the one its own motion gives: the same within this (the solver's rule and the
-# independent one differ by up to 1.2e-3 on the arms with dry friction, whose tanh the solver's
-# windows resolve: TIAGo 142.029 against 142.195; a relabelled base differs by 3 %)
+# a saved value and the one its own motion gives: the same within this (both on friction's fine
+# panels now; results saved before were off by up to 1.2e-3 on arms with dry friction, TIAGo
+# 142.029 against 142.148; a relabelled base differs by 3 %)
 VALUE_RTOL = 1e-2
 
 
