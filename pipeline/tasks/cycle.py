@@ -57,14 +57,6 @@ class Cycle:
         return float(sum(s.dwell for s in self.stations))
 
 
-def is_cycle(path: str | Path) -> bool:
-    """Whether a task file lists stations (a cycle) rather than a [boundary]."""
-    try:
-        return "stations" in tomllib.loads(Path(path).read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, ValueError):
-        return False  # load_task says what is wrong with it
-
-
 def _table(where: str, value: Any, keys: tuple[str, ...]) -> dict:
     if not isinstance(value, dict):
         raise InputError(f"{where}: expected a table")
@@ -146,7 +138,16 @@ def prepare_cycle(path: str | Path) -> Cycle:
         a, b = stations[i - 1], stations[i]
         program = replace(task.program, T=leg["T"])
         leg_task = replace(
-            task, q0=a.q, qT=b.q, qd0=zeros, qdT=zeros, qdd0=zeros, qddT=zeros, payload=leg["payload"], program=program
+            task,
+            q0=a.q,
+            qT=b.q,
+            qd0=zeros,
+            qdT=zeros,
+            qdd0=zeros,
+            qddT=zeros,
+            payload=leg["payload"],
+            program=program,
+            cycle=False,
         )
         try:
             exp = prepare(leg_task, robots.get(leg["payload"]))

@@ -137,6 +137,8 @@ def prepare(task: Task | str | Path, robot: Robot | None = None) -> Experiment:
     must be the task's model, loaded with the task's joints, frozen values and end effector)."""
     if not isinstance(task, Task):
         task = load_task(task)
+    if task.cycle:  # its first leg alone would be a silent half of what the file asks
+        raise InputError(f"{task.path}: [[stations]]: a work cycle; run `pipeline cycle {task.path}`")
     if robot is None or robot.path.resolve() != task.model.resolve():
         robot = _robot(task)
     require_drivable(robot)  # a plan nothing can drive is no plan: refused before any work

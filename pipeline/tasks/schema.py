@@ -101,14 +101,14 @@ class Task:
     simulation: SimulationSettings = field(default_factory=SimulationSettings)
     standard: StandardSettings = field(default_factory=StandardSettings)
     payload: Payload | None = None  # carried at the end effector for the whole motion
+    cycle: bool = False  # the file lists [[stations]]: `cycle` runs it (this task: its first leg)
 
     def where(self, table: str | None, key: str) -> str:
         """How errors name a key of this file: ``path: [table] key``."""
         return f"{self.path}: {'[' + table + '] ' if table else ''}{key}"
 
 
-# tables checked elsewhere: against the model (frozen, limits, actuators) or by the layout study
-FREE_TABLES = ("frozen", "limits", "actuators", "layout", "stations", "legs")  # cycles: pipeline.tasks.cycle
+FREE_TABLES = ("frozen", "limits", "actuators", "layout", "stations", "legs")  # checked by the model, layout, cycle
 LIMIT_KINDS = ("position", "velocity", "acceleration", "torque", "jerk")
 LIMIT_UNITS = "degrees, deg/s, deg/s^2, deg/s^3 for hinges; m, m/s, m/s^2, m/s^3 for slides; N m or N for torques"
 
@@ -277,10 +277,8 @@ def load_task(path: str | Path) -> Task:
     except ValueError as exc:  # tomllib's own: an integer of more than 4300 digits
         raise InputError(f"{path}: not a readable TOML file: {one_line(exc)}") from None
 
-    if "stations" in raw and "boundary" in raw:
-        raise InputError(f"{path}: [boundary] and [[stations]]: a cycle's stations are its boundary; give one")
-    if "stations" in raw:
-        raw = {**raw, "boundary": _first_leg(path, raw["stations"])}
+    if "stations" in raw:  # a cycle: its first leg stands for the task ([boundary] beside it refused)
+        raw = {**raw, "boundary": _first_leg(path, raw["stations"], "boundary" in raw)}
     values: dict[str | None, dict[str, Any]] = {}
     for table, keys in SCHEMA.items():
         src = raw if table is None else raw.get(table, {})
@@ -378,15 +376,17 @@ def load_task(path: str | Path) -> Task:
         simulation=SimulationSettings(**values["simulation"]),
         standard=StandardSettings(**values["standard"]),
         payload=payload,
+        cycle="stations" in raw,
     )
     validate_program(task)
     return task
 
 
-def _first_leg(path: Path, stations: Any) -> dict[str, Any]:
+def _first_leg(path: Path, stations: Any, boundary: bool) -> dict[str, Any]:
     """A cycle's first leg as [boundary] (the cycle: :mod:`pipeline.tasks.cycle`)."""
-    if not isinstance(stations, list) or len(stations) < 2 or not all("q" in s for s in stations[:2]):
-        raise InputError(f"{path}: [[stations]]: a cycle needs at least two stations, each a table with q = [...]")
+    if boundary or not isinstance(stations, list) or len(stations) < 2 or not all("q" in s for s in stations[:2]):
+        why = "stations are its boundary; give one" if boundary else "needs two stations or more, each q = [...]"
+        raise InputError(f"{path}: {'[boundary] and ' * boundary}[[stations]]: a cycle's {why}")
     return {"q0": stations[0]["q"], "qT": stations[1]["q"]}
 
 

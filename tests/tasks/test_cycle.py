@@ -122,7 +122,7 @@ def test_a_one_leg_cycle_is_the_thesis_s_task_with_its_numbers(tmp_path):
 @pytest.mark.parametrize(
     ("change", "said"),
     [
-        (lambda s: s.split("[[stations]]\nq = [45.0")[0] + "[program]\nT = 0.5\n", "at least two stations"),
+        (lambda s: s.split("[[stations]]\nq = [45.0")[0] + "[program]\nT = 0.5\n", "needs two stations or more"),
         (lambda s: s.replace("q = [45.0, 315.0]", "q = [70.0, 210.0]"), "the same configuration as station 1"),
         (lambda s: s.replace("[[legs]]\nT = 0.5\n", ""), "expected 2 legs"),
         (lambda s: s.replace("q = [45.0, 315.0]", "q = [45.0]"), "expected 2 values"),
@@ -141,3 +141,14 @@ def test_a_cycle_no_motion_can_be_is_one_line(tmp_path, change, said):
     proc = _run("cycle", str(task))
     assert proc.returncode == 2 and proc.stdout == ""
     assert len(proc.stderr.strip().splitlines()) == 1 and proc.stderr.startswith("error: ")
+
+
+@pytest.mark.parametrize("command", ["solve", "simulate", "export", "layout"])
+def test_a_cycle_given_to_a_one_motion_command_is_refused(tmp_path, command):
+    """`solve` of a cycle would solve its first leg alone, in silence: refused, naming `cycle`."""
+    task = tmp_path / "cycle.toml"
+    task.write_text(CYCLE)
+    proc = _run(command, str(task))
+    assert proc.returncode == 2 and proc.stdout == ""
+    (line,) = proc.stderr.strip().splitlines()[-1:]
+    assert line == f"error: {task}: [[stations]]: a work cycle; run `pipeline cycle {task}`", proc.stderr
