@@ -30,7 +30,7 @@ class Parser(argparse.ArgumentParser):
             self.add_argument(
                 "--long",
                 action="store_true",
-                help="run work estimated at more than 10 minutes (a first compile, a layout, a benchmark)",
+                help="run long work: a first compile estimated past 2 minutes, a layout or benchmark past 10",
             )
 
     def error(self, message: str):  # type: ignore[override]
