@@ -37,3 +37,17 @@ def quote(value: Any, limit: int = QUOTE_LIMIT) -> str:
         text = f"<{type(value).__name__}>"
     text = one_line(text)
     return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def finite_number(where: str, value: Any) -> float:
+    """A number read from a file (JSON, YAML): a finite float, or an :class:`InputError` naming
+    ``where`` (an integer beyond a float's range, a bool, a string, NaN or infinity)."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise InputError(f"{where}: expected a number, got {quote(value)}")
+    try:
+        x = float(value)
+    except OverflowError:
+        raise InputError(f"{where}: {quote(value)} is beyond the range of floating point") from None
+    if x != x or x in (float("inf"), float("-inf")):
+        raise InputError(f"{where}: expected a finite number, got {quote(value)}")
+    return x

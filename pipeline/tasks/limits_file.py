@@ -26,11 +26,10 @@ one line naming the file, the joint and the key.
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Any
 
-from pipeline.errors import InputError
+from pipeline.errors import InputError, finite_number
 from pipeline.model.robot import Robot
 
 SOURCE = "joint_limits.yaml"
@@ -93,16 +92,7 @@ def _flag(path: Path, joint: str, entry: dict[str, Any], key: str) -> bool:
 def _number(path: Path, joint: str, entry: dict[str, Any], key: str) -> float:
     if key not in entry:
         raise InputError(f"{path}: joint_limits.{joint}: {key} missing (its has_*_limits is true)")
-    value = entry[key]
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise InputError(f"{path}: joint_limits.{joint}.{key}: expected a number, got {value!r}")
-    try:
-        x = float(value)
-    except OverflowError:
-        raise InputError(f"{path}: joint_limits.{joint}.{key}: {value} is beyond the range of a float") from None
-    if not math.isfinite(x):
-        raise InputError(f"{path}: joint_limits.{joint}.{key}: expected a finite number, got {value!r}")
-    return x
+    return finite_number(f"{path}: joint_limits.{joint}.{key}", entry[key])
 
 
 def _positive(path: Path, joint: str, entry: dict[str, Any], key: str) -> float:

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from pipeline.errors import InputError, quote
+from pipeline.errors import InputError, finite_number, quote
 from pipeline.ritz.expansion import BASES, FAMILIES
 from pipeline.status import SolveStatus
 
@@ -97,15 +97,7 @@ def _read(path: Path) -> dict[str, Any]:
 
 
 def _number(path: Path, key: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise InputError(f"{path}: {key}: expected a number, got {quote(value)}")
-    try:
-        x = float(value)
-    except OverflowError:
-        raise InputError(f"{path}: {key}: {quote(value)} is beyond the range of floating point") from None
-    if not math.isfinite(x):
-        raise InputError(f"{path}: {key}: expected a finite number, got {quote(value)}")
-    return x
+    return finite_number(f"{path}: {key}", value)
 
 
 def load_result(path: str | Path, model: Path, joints: tuple[str, ...]) -> SavedResult:
