@@ -18,9 +18,10 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import logging
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -318,6 +319,46 @@ def _joint_names(model: mujoco.MjModel) -> list[str]:
     return [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) or f"joint{j}" for j in range(model.njnt)]
 
 
+@contextlib.contextmanager
+def _mujoco_warnings(into: list[str]):
+    """Collect what MuJoCo warns while a model is read and compiled (its parser's and compiler's
+    warnings reach Python's logging through dm_control's absl logger: 'XML contains a NaN',
+    'joint has equal lower and upper limits, limit ignored'), as notes, instead of letting them
+    print; a load that fails says why in its one error line, and they are dropped."""
+    logger = logging.getLogger("absl")
+    seen: list[str] = []
+
+    class Collect(logging.Handler):
+        def emit(self, record: logging.LogRecord) -> None:
+            seen.append(record.getMessage())
+
+    handler = Collect(level=logging.WARNING)
+    propagate = logger.propagate
+    logger.addHandler(handler)
+    logger.propagate = False
+    try:
+        yield
+    finally:
+        logger.removeHandler(handler)
+        logger.propagate = propagate
+    into.extend(f"MuJoCo: {' '.join(m.split())}" for m in dict.fromkeys(seen))
+
+
+def _mujoco_warnings_as_notes(load: Callable[..., Robot]) -> Callable[..., Robot]:
+    """``load``, with what MuJoCo warns meanwhile added to the robot's notes (:func:`_mujoco_warnings`)."""
+
+    @functools.wraps(load)
+    def wrapped(*args, **kwargs) -> Robot:
+        said: list[str] = []
+        with _mujoco_warnings(said):
+            robot = load(*args, **kwargs)
+        robot.notes.extend(said)
+        return robot
+
+    return wrapped
+
+
+@_mujoco_warnings_as_notes
 def load_robot(
     path: str | Path,
     end_effector: str | None = None,
@@ -348,51 +389,6 @@ def load_robot(
         InputError: the file is missing or does not compile, names a joint it does not have, has a
             joint that is not a hinge or a slide among those optimised, or no joint at all.
     """
-    said: list[str] = []
-    with _mujoco_warnings(said):  # MuJoCo's own warnings become notes, not stray stderr lines
-        robot = _build_robot(
-            path, end_effector, end_effector_offset, joints, frozen, frozen_in_degrees, where, armature, payload
-        )
-    robot.notes.extend(said)
-    return robot
-
-
-@contextlib.contextmanager
-def _mujoco_warnings(into: list[str]):
-    """Collect what MuJoCo warns while a model is read and compiled (its parser's and compiler's
-    warnings reach Python's logging through dm_control's absl logger: 'XML contains a NaN',
-    'joint has equal lower and upper limits, limit ignored'), as notes, instead of letting them
-    print; a load that fails says why in its one error line, and they are dropped."""
-    logger = logging.getLogger("absl")
-    seen: list[str] = []
-
-    class Collect(logging.Handler):
-        def emit(self, record: logging.LogRecord) -> None:
-            seen.append(record.getMessage())
-
-    handler = Collect(level=logging.WARNING)
-    propagate = logger.propagate
-    logger.addHandler(handler)
-    logger.propagate = False
-    try:
-        yield
-    finally:
-        logger.removeHandler(handler)
-        logger.propagate = propagate
-    into.extend(f"MuJoCo: {' '.join(m.split())}" for m in dict.fromkeys(seen))
-
-
-def _build_robot(
-    path: str | Path,
-    end_effector: str | None = None,
-    end_effector_offset: tuple[float, float, float] | None = None,
-    joints: Sequence[str] | None = None,
-    frozen: dict[str, float] | None = None,
-    frozen_in_degrees: bool = False,
-    where: str | None = None,
-    armature: dict[str, float] | None = None,
-    payload: Payload | None = None,
-) -> Robot:
     from pipeline.model.sources import read_source
 
     path = Path(path)
