@@ -98,29 +98,27 @@ def cycle_samples(cycle, results: list, rate: float):
     bounds: list[dict] = []
     t0 = 0.0
 
+    def held(exp, q: np.ndarray, dwell: float) -> None:
+        """A dwell at ``q`` from t0: at rest, the torques that hold it on ``exp``'s model."""
+        t = sample_times(dwell, rate)
+        z = np.zeros((3, exp.robot.n, t.size))
+        z[0] = q[:, None]
+        tau = np.asarray(exp.dynamics.torque(z[0], z[1], z[2]), dtype=float)
+        parts.append((t0 + t, z[0].T, z[1].T, z[2].T, tau.T))
+
     for k, (leg, r) in enumerate(zip(cycle.legs, results, strict=True)):
         exp = leg.experiment
         start = cycle.stations[k]
-        q_station = exp.spec.boundary.q0
         if start.dwell > 0:
-            t = sample_times(start.dwell, rate)
-            z = np.zeros((3, exp.robot.n, t.size))
-            z[0] = q_station[:, None]
-            tau = np.asarray(exp.dynamics.torque(z[0], z[1], z[2]), dtype=float)
-            parts.append((t0 + t, z[0].T, z[1].T, z[2].T, tau.T))
+            held(exp, exp.spec.boundary.q0, start.dwell)
             t0 += start.dwell
         s = sample_motion(r.states, exp.dynamics, r.T, exp.robot, rate)
         parts.append((t0 + s.time, s.position, s.velocity, s.acceleration, s.effort))
         bounds.append({"leg": leg.index, "t_start": t0, "t_end": t0 + r.T})
         t0 += r.T
-    last, leg = cycle.stations[-1], cycle.legs[-1]
+    last, exp = cycle.stations[-1], cycle.legs[-1].experiment
     if last.dwell > 0:
-        exp = leg.experiment
-        t = sample_times(last.dwell, rate)
-        z = np.zeros((3, exp.robot.n, t.size))
-        z[0] = exp.spec.boundary.qT[:, None]
-        tau = np.asarray(exp.dynamics.torque(z[0], z[1], z[2]), dtype=float)
-        parts.append((t0 + t, z[0].T, z[1].T, z[2].T, tau.T))
+        held(exp, exp.spec.boundary.qT, last.dwell)
     # each segment's first sample is the previous one's last time: kept once (the later one)
     keep = [np.ones(p[0].size, dtype=bool) for p in parts]
     for k in range(1, len(parts)):
