@@ -36,6 +36,7 @@ from dm_control import mujoco as dm_mujoco
 from pipeline.errors import InputError, quote
 from pipeline.model.freezing import freeze
 from pipeline.model.payload import PAYLOAD_BODY, Payload, attach
+from pipeline.model.obstacles import Obstacle, add_obstacles
 
 JOINT_KINDS = {int(mujoco.mjtJoint.mjJNT_HINGE): "hinge", int(mujoco.mjtJoint.mjJNT_SLIDE): "slide"}
 
@@ -369,6 +370,7 @@ def load_robot(
     where: str | None = None,
     armature: dict[str, float] | None = None,
     payload: Payload | None = None,
+    obstacles: tuple[Obstacle, ...] = (),
 ) -> Robot:
     """Compile a model file (MJCF or URDF) into a :class:`Robot`; refuse what the pipeline cannot model.
 
@@ -383,7 +385,8 @@ def load_robot(
     ``where`` starts the messages about ``joints`` and ``frozen`` (default: the model file).
     ``armature`` sets joints' armature (kg m^2: a drive's rotor inertia reflected through its gear).
     ``payload`` is added as a body fixed at the end effector (:mod:`pipeline.model.payload`); the
-    end effector stays the point it was without it.
+    end effector stays the point it was without it. ``obstacles`` are added as geoms of the world
+    or of static bodies (:mod:`pipeline.model.obstacles`).
 
     Raises:
         InputError: the file is missing or does not compile, names a joint it does not have, has a
@@ -453,6 +456,9 @@ def load_robot(
         notes.append(attach(spec, body_name, carried.point, carried.quat, payload))
         model = _compile(spec, where)
         carried = dataclasses.replace(carried, body=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, body_name))
+    if obstacles:
+        notes.append(add_obstacles(spec, model, tuple(obstacles), asked))
+        model = _compile(spec, where)
     if model.nu == 0 and model.njnt:
         _add_motors(spec, _joint_names(model))
         notes.append("the model has no actuators: one motor per joint added (gear 1, no limits)")

@@ -110,7 +110,27 @@ def plan_standard(
         raise StandardMotionError(
             f"{exp.task.path}: standard motion: it starts and ends at rest, but [boundary] qd0 or qdT is not zero"
         )
-    return plan(exp.robot, b.q0, b.qT, T, law or s.law, str(exp.task.path), bias, kinematics)
+    motion = plan(exp.robot, b.q0, b.qT, T, law or s.law, str(exp.task.path), bias, kinematics)
+    if exp.task.obstacles:
+        _check_clear(exp, motion)
+    return motion
+
+
+def _check_clear(exp: Experiment, motion: StandardMotion) -> None:
+    """Refuse a standard motion that comes within the clearance of an obstacle (MuJoCo's
+    distances at :data:`~pipeline.model.obstacles.CHECK_RATE`): it goes straight, and cannot
+    go around."""
+    from pipeline.model.obstacles import CHECK_RATE, least_clearance
+    from pipeline.motion.line import StandardMotionError
+
+    t = np.linspace(0.0, motion.T, max(2, int(np.ceil(motion.T * CHECK_RATE)) + 1))
+    closest = least_clearance(exp.robot.model, motion.states(t)[0], t)
+    if closest is not None and closest.distance < exp.task.clearance:
+        where = "into" if closest.distance < 0 else f"{closest.distance:.3g} m from"
+        raise StandardMotionError(
+            f"{exp.task.path}: standard motion: its straight line runs {where} obstacle {closest.obstacle!r} "
+            f"({closest.geom}, at t = {closest.t:.3g} s; clearance {exp.task.clearance:g} m), and cannot go around it"
+        )
 
 
 def evaluate_standard(

@@ -20,6 +20,7 @@ from pipeline.problem.actuators import drives, reflected_armature
 from pipeline.problem.limits import Limits, apply_overrides, model_limits
 from pipeline.problem.spec import ProgramSpec
 from pipeline.ritz.expansion import Boundary
+from pipeline.tasks.obstacles import clearance_term
 from pipeline.tasks.schema import Task, load_task
 
 
@@ -119,6 +120,7 @@ def _robot(task: Task, armature: dict[str, float] | None = None) -> Robot:
         where=str(task.path),
         armature=armature,
         payload=task.payload,
+        obstacles=task.obstacles,
     )
     if task.end_effector is not None or task.end_effector_offset is not None:
         robot = with_end_effector(robot, task.end_effector, task.end_effector_offset, task.where(None, "end_effector"))
@@ -151,4 +153,6 @@ def prepare(task: Task | str | Path, robot: Robot | None = None) -> Experiment:
     dyn = _dynamics(task, robot)
     limits = task_limits(task, robot)
     spec = replace(program_spec(task, boundary, limits if task.enforce_limits else None), drives=drive)
+    if task.obstacles:  # the arm kept clear of them (its stations checked first)
+        spec = replace(spec, constraints=(*spec.constraints, clearance_term(task, robot)))
     return Experiment(task=task, robot=robot, dynamics=dyn, spec=spec, limits=limits)

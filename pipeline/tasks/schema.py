@@ -23,6 +23,7 @@ from pipeline.problem.actuators import check_table
 from pipeline.problem.objectives import OBJECTIVES
 from pipeline.problem.spec import AUTO_TERMS_SECONDS, DEFAULT_BASE, DEFAULT_TERMS, HESSIANS, QUADRATURES, T_LIMIT
 from pipeline.ritz.expansion import BASES, FAMILIES, RECOMMENDED_FAMILY, family_of
+from pipeline.tasks.obstacles import obstacles_from
 from pipeline.util import budget
 from pipeline.util.packages import resolve_model_reference
 
@@ -102,13 +103,16 @@ class Task:
     standard: StandardSettings = field(default_factory=StandardSettings)
     payload: Payload | None = None  # carried at the end effector for the whole motion
     cycle: bool = False  # the file lists [[stations]]: `cycle` runs it (this task: its first leg)
+    obstacles: tuple = ()  # pipeline.model.obstacles.Obstacle, kept clear of by `clearance` (m)
+    clearance: float = 0.0
 
     def where(self, table: str | None, key: str) -> str:
         """How errors name a key of this file: ``path: [table] key``."""
         return f"{self.path}: {'[' + table + '] ' if table else ''}{key}"
 
 
-FREE_TABLES = ("frozen", "limits", "actuators", "layout", "stations", "legs")  # checked by the model, layout, cycle
+# checked by the model, layout, cycle, obstacles
+FREE_TABLES = ("frozen", "limits", "actuators", "layout", "stations", "legs", "obstacles", "clearance")
 LIMIT_KINDS = ("position", "velocity", "acceleration", "torque", "jerk")
 LIMIT_UNITS = "degrees, deg/s, deg/s^2, deg/s^3 for hinges; m, m/s, m/s^2, m/s^3 for slides; N m or N for torques"
 
@@ -156,16 +160,9 @@ SCHEMA: dict[str | None, dict[str, tuple[str, bool]]] = {
         "tolerance": ("posnumber", False),
         "time_limit": ("posnumber", False),
     },
-    "payload": {
-        "mass": ("posnumber", False),  # required where the table is given (load_task)
-        "com": ("numlist", False),
-        "inertia": ("numlist", False),
-    },
-    "standard": {
-        "law": ("str", False),
-        "T": ("posnumber", False),
-        "T_sweep": ("posnumlist", False),
-    },
+    # [payload] mass is required where the table is given (load_task)
+    "payload": {"mass": ("posnumber", False), "com": ("numlist", False), "inertia": ("numlist", False)},
+    "standard": {"law": ("str", False), "T": ("posnumber", False), "T_sweep": ("posnumlist", False)},
 }
 CHOICES = {
     ("simulation", "controller"): CONTROLLERS,
@@ -353,6 +350,7 @@ def load_task(path: str | Path) -> Task:
             raise InputError(f"{path}: [program] free_T: objective time minimises T, which free_T = false fixes")
         prog["free_T"] = True
     settings = ProgramSettings(**{k: v for k, v in prog.items()})
+    obstacles, clearance = obstacles_from(path, raw)
     task = Task(
         path=path,
         name=top.get("name", path.stem),
@@ -377,6 +375,8 @@ def load_task(path: str | Path) -> Task:
         standard=StandardSettings(**values["standard"]),
         payload=payload,
         cycle="stations" in raw,
+        obstacles=obstacles,
+        clearance=clearance,
     )
     validate_program(task)
     return task

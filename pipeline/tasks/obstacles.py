@@ -1,0 +1,112 @@
+"""A task's obstacles: ``[[obstacles]]`` (each ``name``, ``shape`` = sphere, box or capsule,
+``size`` in MuJoCo's convention (m: a sphere's radius; a box's half sizes; a capsule's radius
+and half length along its z axis), ``pos`` (m) and ``quat`` (w, x, y, z) in ``frame``, a static
+body of the model, default the world) and ``[clearance] distance`` (m, default
+:data:`DEFAULT_CLEARANCE`), the least distance the arm keeps from each; and their binding to
+the program (the :class:`~pipeline.problem.terms.clearance.Clearance` term, the stations checked)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pipeline.errors import InputError, quote
+from pipeline.model.obstacles import SHAPES, Obstacle
+from pipeline.model.robot import state_scale
+from pipeline.problem.terms.clearance import Clearance
+
+DEFAULT_CLEARANCE = 0.01  # m
+OBSTACLE_KEYS = ("name", "shape", "size", "pos", "quat", "frame")
+CLEARANCE_KEYS = ("distance",)
+
+
+def _numbers(where: str, value: Any, count: int, what: str) -> tuple[float, ...]:
+    ok = isinstance(value, list) and len(value) == count
+    ok = ok and all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in value)
+    if not ok:
+        raise InputError(f"{where}: expected {count} finite numbers ({what}), got {quote(value)}")
+    return tuple(float(v) for v in value)
+
+
+def obstacles_from(path: Path, raw: dict) -> tuple[tuple[Obstacle, ...], float]:
+    """The obstacles and the clearance of a task file's tables (checked; the frames are checked
+    against the model when it loads).
+
+    Raises:
+        InputError: one line naming the obstacle and the key.
+    """
+    table, given = raw.get("obstacles", []), raw.get("clearance", {})
+    if not isinstance(table, list) or not all(isinstance(t, dict) for t in table):
+        raise InputError(f"{path}: [[obstacles]] must be an array of tables (one per obstacle)")
+    if not isinstance(given, dict):
+        raise InputError(f"{path}: [clearance] must be a table")
+    unknown = [k for k in given if k not in CLEARANCE_KEYS]
+    if unknown:
+        raise InputError(f"{path}: [clearance] {quote(unknown[0])}: unknown key (expected distance)")
+    if given and not table:
+        raise InputError(f"{path}: [clearance] needs [[obstacles]] to keep clear of")
+    clearance = given.get("distance", DEFAULT_CLEARANCE)
+    if isinstance(clearance, bool) or not isinstance(clearance, int | float) or not (0 <= clearance < math.inf):
+        raise InputError(f"{path}: [clearance] distance: expected a distance >= 0 in metres, got {quote(clearance)}")
+    out, names = [], set()
+    for k, ob in enumerate(table):
+        where = f"{path}: [[obstacles]] {k + 1}"
+        unknown = [key for key in ob if key not in OBSTACLE_KEYS]
+        if unknown:
+            raise InputError(f"{where}: {quote(unknown[0])}: unknown key (expected one of {', '.join(OBSTACLE_KEYS)})")
+        name = ob.get("name", f"obstacle {k + 1}")
+        if not isinstance(name, str) or not name or name in names:
+            raise InputError(f"{where}: name: expected a name of its own, got {quote(name)}")
+        names.add(name)
+        where = f"{path}: obstacle {name!r}"
+        shape = ob.get("shape")
+        if shape not in SHAPES:
+            raise InputError(f"{where}: shape: expected one of {', '.join(SHAPES)}, got {quote(shape)}")
+        if "size" not in ob:
+            raise InputError(f"{where}: size: missing key (m)")
+        size = _numbers(f"{where}: size", ob["size"], SHAPES[shape], "m")
+        if not all(s > 0 for s in size):
+            raise InputError(f"{where}: size: every size must be > 0 m, got {list(size)}")
+        pos = _numbers(f"{where}: pos", ob.get("pos", [0.0, 0.0, 0.0]), 3, "x, y, z in metres")
+        quat = np.array(_numbers(f"{where}: quat", ob.get("quat", [1.0, 0.0, 0.0, 0.0]), 4, "w, x, y, z"))
+        if not np.linalg.norm(quat) > 1e-9:
+            raise InputError(f"{where}: quat: a rotation's quaternion cannot be zero")
+        frame = ob.get("frame", "world")
+        if not isinstance(frame, str) or not frame:
+            raise InputError(f"{where}: frame: expected a body's name, got {quote(frame)}")
+        quat = quat / np.linalg.norm(quat)
+        out.append(Obstacle(name, shape, size, pos, tuple(float(v) for v in quat), frame))
+    return tuple(out), float(clearance)
+
+
+
+def clearance_term(task, robot) -> Clearance:
+    """The task's clearance as a program term, its stations checked: each must keep the
+    clearance already (with the covering spheres the program keeps clear, and by MuJoCo's
+    distance between the geoms).
+
+    Raises:
+        InputError: a station is within the clearance of an obstacle (or inside it).
+    """
+    from pipeline.model.obstacles import clearance_function, least_clearance
+
+    cm = clearance_function(robot.model)
+    term = Clearance(cm.distance, task.clearance, cm.pairs, cm.key)
+    k = state_scale(robot)
+    for key in ("q0", "qT"):
+        q = (np.array(getattr(task, key)) * k)[:, None]
+        d = term.distances(q)[:, 0]
+        p = int(np.argmin(d))
+        true = least_clearance(robot.model, q, np.zeros(1))
+        if d[p] < task.clearance:
+            obstacle, geom = cm.pairs[p]
+            inside = true is not None and true.distance < 0
+            raise InputError(
+                f"{task.where('boundary', key)}: the station is {'inside' if inside else 'within the clearance of'} "
+                f"obstacle {obstacle!r} ({geom}: {true.distance if true else d[p]:.4g} m by MuJoCo, "
+                f"{d[p]:.4g} m by the spheres that cover it; clearance {task.clearance:g} m)"
+            )
+    return term
