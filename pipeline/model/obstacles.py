@@ -10,9 +10,10 @@ body carries nothing that moves).
 The motion program keeps the arm clear of them through spheres that cover the arm's collision
 geoms (:func:`arm_spheres`: a capsule fitted to each geom, meshes by their bounding box, then
 spheres along its segment, each grown to cover the waist between its neighbours), so a program
-that keeps its spheres clear keeps the geoms clear too. Their distance from an obstacle is the
-obstacle's signed distance function at the sphere's centre less its radius, a CasADi function of
-the joint positions (:func:`clearance_function`) that the solvers differentiate; MuJoCo's own
+that keeps its spheres clear keeps the geoms clear too. A sphere's distance from an obstacle is
+the obstacle's signed distance function at the sphere's centre less its radius; the program keeps
+their soft minimum (:func:`soft_min`, a lower bound), one CasADi function of the joint positions
+per obstacle (:func:`clearance_function`) that the solvers differentiate; MuJoCo's own
 ``mj_geomDistance`` between the model's geoms (:func:`least_clearance`) is the independent check.
 """
 
@@ -34,6 +35,10 @@ SHAPES = {"sphere": 1, "box": 3, "capsule": 2}  # shape -> how many sizes
 # (deep inside an obstacle, where phase 1 starts a straight line through it); it changes a
 # distance by at most this much
 NORM_EPS = 1e-6
+# m: the length of the soft minimum over an obstacle's spheres (one constraint row per obstacle
+# and node, not one per sphere: a 6-joint arm has some 40 spheres, and a barrier over every one
+# of them took 6 times the Newton steps of the same solve without them, all far from binding)
+SOFT_MIN_LENGTH = 0.002
 CHECK_RATE = 1000.0  # Hz: the continuous motion's clearance is checked by MuJoCo this often
 DISTMAX = 10.0  # m: mj_geomDistance reports farther pairs as this far
 
@@ -213,13 +218,22 @@ def signed_distance(shape: str, size: np.ndarray, p):
     return outside + ca.fmin(ca.fmax(ca.fmax(d[0], d[1]), d[2]), 0)
 
 
+def soft_min(d):
+    """``-L log sum_p exp(-d_p / L)``, computed from the least ``d_p``: smooth, at most the least
+    (so a program that keeps it clear keeps every sphere clear) and above it by at most
+    ``L log(count)`` (:data:`SOFT_MIN_LENGTH`)."""
+    least = d[0]
+    for k in range(1, d.numel()):
+        least = ca.fmin(least, d[k])
+    return least - SOFT_MIN_LENGTH * ca.log(ca.sum1(ca.exp(-(d - least) / SOFT_MIN_LENGTH)))
+
+
 @dataclass
 class ClearanceModel:
-    """The distances the program keeps: per obstacle and covering sphere, ``distance(q)``
-    ``(rows,)`` (a CasADi function), with ``pairs`` naming each row (obstacle, geom)."""
+    """The distances the program keeps: per obstacle (``obstacles`` its names, in order), the
+    soft minimum over the arm's covering spheres, ``distance(q)`` ``(rows,)`` (a CasADi function)."""
 
     distance: ca.Function
-    pairs: list[tuple[str, str]]
     obstacles: list[str]
     key: str  # a hash of the geometry it was built from (a cache key)
 
@@ -236,15 +250,15 @@ def clearance_function(m: mujoco.MjModel) -> ClearanceModel:
     mujoco.mj_kinematics(m, data)
     poses = _body_poses(m, q)
     centres = [poses[b][1] + poses[b][0] @ ca.DM(c) for b, c in zip(spheres.body, spheres.center, strict=True)]
-    rows, pairs = [], []
-    for name, g in obstacles.items():
+    rows = []
+    for g in obstacles.values():
         shape = {int(mujoco.mjtGeom.mjGEOM_SPHERE): "sphere", int(mujoco.mjtGeom.mjGEOM_BOX): "box"}.get(
             int(m.geom_type[g]), "capsule"
         )
         R, p0 = ca.DM(np.array(data.geom_xmat[g]).reshape(3, 3)), ca.DM(data.geom_xpos[g])
-        for centre, r, geom in zip(centres, spheres.radius, spheres.geom, strict=True):
-            rows.append(signed_distance(shape, np.array(m.geom_size[g]), R.T @ (centre - p0)) - float(r))
-            pairs.append((name, mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, int(geom)) or f"geom {int(geom)}"))
+        size = np.array(m.geom_size[g])
+        each = [signed_distance(shape, size, R.T @ (c - p0)) - float(r) for c, r in zip(centres, spheres.radius, strict=True)]
+        rows.append(soft_min(ca.vertcat(*each)))
     h = hashlib.sha1()
     for array in (spheres.body, spheres.center, spheres.radius, m.geom_pos, m.geom_quat, m.geom_size, m.geom_type):
         h.update(np.ascontiguousarray(array).tobytes())
@@ -254,7 +268,7 @@ def clearance_function(m: mujoco.MjModel) -> ClearanceModel:
     for g in obstacles.values():
         h.update(np.concatenate([data.geom_xpos[g], data.geom_xmat[g]]).tobytes())
     distance = ca.Function("clearance", [q], [ca.vertcat(*rows)])
-    return ClearanceModel(distance, pairs, list(obstacles), h.hexdigest())
+    return ClearanceModel(distance, list(obstacles), h.hexdigest())
 
 
 @dataclass(frozen=True)

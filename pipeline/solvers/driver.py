@@ -172,6 +172,14 @@ def _exceeded(terms: list[Term], worst: list[float]) -> str:
 def _solve(spec, dyn, c0, T0, options, engine, t_start) -> ProgramResult:
     check_program(spec)
     budget.check(memory_need(spec))
+    free = tuple(t for t in spec.constraints if not t.free_start)
+    if c0 is None and len(free) < len(spec.constraints):
+        # a constraint the base motion may violate badly (an obstacle it runs through): start
+        # from the optimum without it, which often keeps it already (phase 1 from the base took
+        # 460 Newton steps of a 580-step solve, and none from there)
+        first = _solve(replace(spec, constraints=free), dyn, None, T0, options, engine, t_start)
+        if first.converged:
+            c0, T0 = first.weights, first.T
     n, m = spec.boundary.n, spec.n_terms
     c0 = np.zeros((n, m)) if c0 is None else np.asarray(c0, dtype=float).reshape(n, m)
     T0 = spec.T if T0 is None else float(T0)

@@ -94,7 +94,7 @@ def clearance_term(task, robot) -> Clearance:
     from pipeline.model.obstacles import clearance_function, least_clearance
 
     cm = clearance_function(robot.model)
-    term = Clearance(cm.distance, task.clearance, cm.pairs, cm.key)
+    term = Clearance(cm.distance, task.clearance, cm.obstacles, cm.key)
     k = state_scale(robot)
     for key in ("q0", "qT"):
         q = (np.array(getattr(task, key)) * k)[:, None]
@@ -102,11 +102,10 @@ def clearance_term(task, robot) -> Clearance:
         p = int(np.argmin(d))
         true = least_clearance(robot.model, q, np.zeros(1))
         if d[p] < task.clearance:
-            obstacle, geom = cm.pairs[p]
             inside = true is not None and true.distance < 0
             raise InputError(
                 f"{task.where('boundary', key)}: the station is {'inside' if inside else 'within the clearance of'} "
-                f"obstacle {obstacle!r} ({geom}: {true.distance if true else d[p]:.4g} m by MuJoCo, "
-                f"{d[p]:.4g} m by the spheres that cover it; clearance {task.clearance:g} m)"
+                f"obstacle {cm.obstacles[p]!r} ({true.geom}: {true.distance:.4g} m by MuJoCo, "
+                f"{d[p]:.4g} m by the spheres that cover the arm; clearance {task.clearance:g} m)"
             )
     return term

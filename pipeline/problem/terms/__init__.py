@@ -215,7 +215,9 @@ class Term:
     exchange rounds it takes part in through :meth:`excess`); ``fixed_nodes`` (a rule of this
     many Gauss-Legendre nodes of its own, shared out over the elements of a local family);
     ``slowed`` (a slower replay of the same path eases it: the start of a free-T solve may be
-    slowed down into it); ``kernel`` (the name of its C kernel in the compiled stage, or None).
+    slowed down into it); ``free_start`` (a spec constraint the base motion may violate far: the
+    solve starts from the optimum without it); ``kernel`` (the name of its C kernel in the
+    compiled stage, or None).
     """
 
     name: ClassVar[str] = "term"
@@ -226,6 +228,7 @@ class Term:
     constrained: ClassVar[bool] = False
     fixed_nodes: ClassVar[int] = 0
     slowed: ClassVar[bool] = False
+    free_start: ClassVar[bool] = False
     kernel: ClassVar[str | None] = None
 
     # -- the Ritz NLP --------------------------------------------------------------------------

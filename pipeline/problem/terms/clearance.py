@@ -1,5 +1,5 @@
 """The arm kept clear of the cell's obstacles: ``d_p(q(t_k)) - c > 0`` at the constraint nodes for
-every pair ``p`` of an obstacle and a sphere covering the arm (:mod:`pipeline.model.obstacles`),
+every obstacle ``p`` (the soft minimum over the spheres covering the arm: :mod:`pipeline.model.obstacles`),
 re-checked on the continuous motion like the joint bounds. Its derivatives are CasADi's
 (the positions enter linearly, so its Hessian is ``G_q^T (sum_p mu_p d2 d_p / dq2) G_q``). It has
 no C kernel: a program with obstacles runs on the NumPy reference engine."""
@@ -30,12 +30,13 @@ class Clearance(Term):
 
     name = "clearance"
     constrained = True
+    free_start = True
     kernel = None
 
-    def __init__(self, distance: ca.Function, clearance: float, pairs: list[tuple[str, str]], key: str):
+    def __init__(self, distance: ca.Function, clearance: float, obstacles: list[str], key: str):
         self.distance = distance
         self.clearance = float(clearance)
-        self.pairs = pairs
+        self.obstacles = obstacles  # the rows' obstacles, in order
         self.key = key  # what identifies the geometry (for collocation's cache)
         q = ca.SX.sym("q", distance.size1_in(0))
         m = ca.SX.sym("m", distance.size1_out(0))
@@ -45,7 +46,7 @@ class Clearance(Term):
 
     @property
     def P(self) -> int:
-        return len(self.pairs)
+        return len(self.obstacles)
 
     def rows(self, grid: Grid) -> int:
         return self.P * grid.Nc
