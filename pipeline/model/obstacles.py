@@ -119,7 +119,9 @@ def arm_geoms(m: mujoco.MjModel) -> tuple[list[int], bool]:
     """The geoms that move with the arm: its collision geoms (contype or conaffinity set), or every
     geom where it has none; and whether they are collision geoms."""
     moving = _moving_bodies(m)
-    on_arm = [g for g in range(m.ngeom) if int(m.geom_bodyid[g]) in moving and m.geom_type[g] != mujoco.mjtGeom.mjGEOM_PLANE]
+    on_arm = [
+        g for g in range(m.ngeom) if int(m.geom_bodyid[g]) in moving and m.geom_type[g] != mujoco.mjtGeom.mjGEOM_PLANE
+    ]
     colliding = [g for g in on_arm if m.geom_contype[g] or m.geom_conaffinity[g]]
     return (colliding, True) if colliding else (on_arm, False)
 
@@ -164,7 +166,7 @@ def arm_spheres(m: mujoco.MjModel) -> Spheres:
         c, u, h, r = _fitted_capsule(m, g)
         if r <= 0:  # a flat mesh: covered by its length alone
             r = max(h, 1e-3) * 0.05
-        count = 1 if h <= 0 else int(math.ceil(2.0 * h / r)) + 1
+        count = 1 if h <= 0 else math.ceil(2.0 * h / r) + 1
         spacing = 0.0 if count == 1 else 2.0 * h / (count - 1)
         R = np.zeros(9)
         mujoco.mju_quat2Mat(R, np.array(m.geom_quat[g]))
@@ -257,7 +259,10 @@ def clearance_function(m: mujoco.MjModel) -> ClearanceModel:
         )
         R, p0 = ca.DM(np.array(data.geom_xmat[g]).reshape(3, 3)), ca.DM(data.geom_xpos[g])
         size = np.array(m.geom_size[g])
-        each = [signed_distance(shape, size, R.T @ (c - p0)) - float(r) for c, r in zip(centres, spheres.radius, strict=True)]
+        each = [
+            signed_distance(shape, size, R.T @ (c - p0)) - float(r)
+            for c, r in zip(centres, spheres.radius, strict=True)
+        ]
         rows.append(soft_min(ca.vertcat(*each)))
     h = hashlib.sha1()
     for array in (spheres.body, spheres.center, spheres.radius, m.geom_pos, m.geom_quat, m.geom_size, m.geom_type):

@@ -35,8 +35,8 @@ from dm_control import mujoco as dm_mujoco
 
 from pipeline.errors import InputError, quote
 from pipeline.model.freezing import freeze
-from pipeline.model.payload import PAYLOAD_BODY, Payload, attach
 from pipeline.model.obstacles import Obstacle, add_obstacles
+from pipeline.model.payload import PAYLOAD_BODY, Payload, attach
 
 JOINT_KINDS = {int(mujoco.mjtJoint.mjJNT_HINGE): "hinge", int(mujoco.mjtJoint.mjJNT_SLIDE): "slide"}
 

@@ -82,7 +82,6 @@ def obstacles_from(path: Path, raw: dict) -> tuple[tuple[Obstacle, ...], float]:
     return tuple(out), float(clearance)
 
 
-
 def clearance_term(task, robot) -> Clearance:
     """The task's clearance as a program term, its stations checked: each must keep the
     clearance already (with the covering spheres the program keeps clear, and by MuJoCo's

@@ -14,7 +14,15 @@ import pytest
 from conftest import DATA, MODELS, TASKS
 
 from pipeline.errors import InputError
-from pipeline.model.obstacles import CHECK_RATE, SOFT_MIN_LENGTH, Obstacle, arm_geoms, arm_spheres, clearance_function, least_clearance
+from pipeline.model.obstacles import (
+    CHECK_RATE,
+    SOFT_MIN_LENGTH,
+    Obstacle,
+    arm_geoms,
+    arm_spheres,
+    clearance_function,
+    least_clearance,
+)
 from pipeline.model.robot import load_robot
 from pipeline.motion.line import StandardMotionError
 from pipeline.problem.spec import states
@@ -139,18 +147,28 @@ def test_the_standard_motion_into_an_obstacle_is_refused_naming_it(tmp_path):
 @pytest.mark.parametrize(
     ("obstacles", "message"),
     [
-        (BALL.replace('pos = [0.46, -0.02, 0.46]', 'pos = [0.46, -0.02, 0.46]\nframe = "table"'),
-         "frame 'table' is not a body of the model"),
-        (BALL.replace('pos = [0.46, -0.02, 0.46]', 'pos = [0.46, -0.02, 0.46]\nframe = "link3"'),
-         "frame 'link3' moves with the arm's joints"),
+        (
+            BALL.replace("pos = [0.46, -0.02, 0.46]", 'pos = [0.46, -0.02, 0.46]\nframe = "table"'),
+            "frame 'table' is not a body of the model",
+        ),
+        (
+            BALL.replace("pos = [0.46, -0.02, 0.46]", 'pos = [0.46, -0.02, 0.46]\nframe = "link3"'),
+            "frame 'link3' moves with the arm's joints",
+        ),
         (BALL.replace("size = [0.08]", "size = [0.08, 0.1]"), "size: expected 1 finite numbers"),
         (BALL.replace("size = [0.08]", "size = [-0.08]"), "size: every size must be > 0 m"),
         (BALL.replace('"sphere"', '"cone"'), "shape: expected one of sphere, box, capsule"),
         (BALL.replace("distance = 0.01", "distance = -1"), "distance: expected a distance >= 0"),
         (BALL.replace("[[obstacles]]", "[[obstacles]]\ncolour = 1"), "'colour': unknown key"),
         ("\n[clearance]\ndistance = 0.02\n", r"\[clearance\] needs \[\[obstacles\]\]"),
-        (BALL.replace("pos = [0.46, -0.02, 0.46]", "pos = [0.25, 0.0, 0.63]"), "q0: the station is within the clearance of obstacle 'ball'"),
-        (BALL.replace("pos = [0.46, -0.02, 0.46]", "pos = [0.397, -0.397, 0.78]"), "q0: the station is inside obstacle 'ball'"),
+        (
+            BALL.replace("pos = [0.46, -0.02, 0.46]", "pos = [0.25, 0.0, 0.63]"),
+            "q0: the station is within the clearance of obstacle 'ball'",
+        ),
+        (
+            BALL.replace("pos = [0.46, -0.02, 0.46]", "pos = [0.397, -0.397, 0.78]"),
+            "q0: the station is inside obstacle 'ball'",
+        ),
     ],
 )
 def test_bad_obstacles_are_refused_in_one_line(tmp_path, obstacles, message):
