@@ -42,6 +42,12 @@ def limits_record(exp, states, T: float, jerks=None) -> tuple[dict, str]:
     return {"enforced": exp.spec.bounds is not None, **u.to_dict()}, u.describe()
 
 
+def _clearance(exp, result) -> dict:
+    from pipeline.tasks.obstacles import clearance_record
+
+    return clearance_record(exp.task, exp.robot, result.states, result.T)
+
+
 def result_record(exp, result) -> dict:
     """What ``solve --json`` prints about a result (and ``simulate --result`` reads back)."""
     from pipeline.tasks.results import model_digest
@@ -59,6 +65,7 @@ def result_record(exp, result) -> dict:
         "payload": exp.task.payload.to_dict() if exp.task.payload is not None else None,
         **result.to_dict(),
         "limits": limits,
+        **({"clearance": _clearance(exp, result)} if exp.task.obstacles else {}),
         **({"unlimited": list(common.unlimited_joints(exp))} if exp.spec.objective == "time" else {}),
     }
 

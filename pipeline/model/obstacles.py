@@ -29,6 +29,7 @@ import numpy as np
 
 from pipeline.errors import InputError
 
+OBSTACLE_BIT = 2  # contype / conaffinity bit of the obstacles, given to an arm without collision geoms
 OBSTACLE_PREFIX = "obstacle:"  # the added geoms' names: the obstacle's own after it
 SHAPES = {"sphere": 1, "box": 3, "capsule": 2}  # shape -> how many sizes
 # m: the smoothing of the Euclidean norm at zero, so the distance has a derivative everywhere
@@ -80,6 +81,10 @@ def add_obstacles(spec: mujoco.MjSpec, model: mujoco.MjModel, obstacles: tuple[O
         InputError: an obstacle's frame is not a body of the model, or a body that moves.
     """
     moving = _moving_bodies(model)
+    geoms, colliding = arm_geoms(model)
+    if not colliding:  # the arm's geoms meet the obstacles (only them) in a replay with contacts
+        for g in geoms:
+            spec.geoms[g].conaffinity = int(spec.geoms[g].conaffinity) | OBSTACLE_BIT
     for ob in obstacles:
         body = spec.worldbody if ob.frame == "world" else spec.body(ob.frame)
         b = 0 if ob.frame == "world" else mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, ob.frame)
@@ -97,12 +102,13 @@ def add_obstacles(spec: mujoco.MjSpec, model: mujoco.MjModel, obstacles: tuple[O
         g.size = np.array([*ob.size, 0.0, 0.0][:3], dtype=float)
         g.pos = np.array(ob.pos, dtype=float)
         g.quat = np.array(ob.quat, dtype=float)
-        g.contype, g.conaffinity = 1, 1
+        g.contype, g.conaffinity = 1 | OBSTACLE_BIT, 1 | OBSTACLE_BIT
         g.rgba = np.array([0.75, 0.35, 0.2, 0.6])
         g.mass = 0.0
         g.density = 0.0
     names = ", ".join(repr(ob.name) for ob in obstacles)
-    return f"{len(obstacles)} obstacle{'s' * (len(obstacles) != 1)} ({names}) added to the scene"
+    also = "" if colliding else "; the arm has no collision geoms: its geoms meet them in a replay"
+    return f"{len(obstacles)} obstacle{'s' * (len(obstacles) != 1)} ({names}) added to the scene{also}"
 
 
 def obstacle_geoms(m: mujoco.MjModel) -> dict[str, int]:
@@ -122,7 +128,7 @@ def arm_geoms(m: mujoco.MjModel) -> tuple[list[int], bool]:
     on_arm = [
         g for g in range(m.ngeom) if int(m.geom_bodyid[g]) in moving and m.geom_type[g] != mujoco.mjtGeom.mjGEOM_PLANE
     ]
-    colliding = [g for g in on_arm if m.geom_contype[g] or m.geom_conaffinity[g]]
+    colliding = [g for g in on_arm if (m.geom_contype[g] | m.geom_conaffinity[g]) & ~OBSTACLE_BIT]
     return (colliding, True) if colliding else (on_arm, False)
 
 

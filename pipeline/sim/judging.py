@@ -188,9 +188,16 @@ class Verdict:
     error: float | None = None
     limit: float | None = None
     unit: str | None = None
+    contact: dict | None = None  # the first contact with an obstacle (a replay that touched one)
 
     def message(self) -> str:
-        """One line naming the joint, the error and the tolerance."""
+        """One line naming the joint, the error and the tolerance (or the obstacle touched)."""
+        if self.contact is not None:
+            c = self.contact
+            return (
+                f"the replay touched obstacle {c['obstacle']!r} ({c['geom']}, at t = {c['t']:.4g} s, "
+                f"{c['depth']:.3g} m deep)"
+            )
         return (
             f"the replay is beyond its tolerance: joint '{self.joint}' {self.quantity} {self.error:.3g} {self.unit} "
             f"> {self.limit:.3g} {self.unit} (tolerance {self.tolerance:g} from {self.source}; "
@@ -226,8 +233,11 @@ def judge(result: SimulationResult, tolerance: float | None = None, source: str 
         j = int(np.argmax(ratio))
         if worst is None or ratio[j] > worst[0]:
             worst = (ratio[j], j, what, float(errors[j]), limit, which)
-    if worst is None:
+    touched = (result.contacts or {}).get("first")
+    if worst is None and touched is None:
         return Verdict(tol, vtol, source, True)
+    if worst is None or touched is not None:
+        return Verdict(tol, vtol, source, False, contact=touched)
     _, j, what, error, limit, which = worst
     units = {"hinge": ("rad", "rad/s"), "slide": ("m", "m/s")}
     kind = result.joint_kinds[j] if result.joint_kinds else "hinge"

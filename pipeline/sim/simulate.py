@@ -76,6 +76,7 @@ from pipeline.model import friction
 from pipeline.model.dynamics import Dynamics, MujocoDynamics
 from pipeline.model.kinematics import end_effector_path
 from pipeline.model.robot import Robot
+from pipeline.model.obstacles import obstacle_geoms
 from pipeline.sim.actuators import Saturation, _SaturationLog, actuator_map
 from pipeline.sim.judging import FrictionComparison, friction_comparison, friction_model
 from pipeline.sim.stepping import (
@@ -175,6 +176,8 @@ class SimulationResult:
     friction: FrictionComparison | None = None  # the plan's dry friction against MuJoCo's (None: none)
     joint_kinds: tuple[str, ...] = ()
     wall_seconds: float = 0.0  # the stepping loop's run time
+    # a model with obstacles replays with contacts on: steps in contact with one, and the first
+    contacts: dict[str, Any] | None = None
 
     @property
     def max_torque_error(self) -> np.ndarray:
@@ -227,6 +230,7 @@ class SimulationResult:
             "integrator_choice": self.integrator_choice.to_dict() if self.integrator_choice else None,
             "friction": self.friction.to_dict() if self.friction else None,
             "wall_seconds": float(self.wall_seconds),
+            "contacts": self.contacts,
         }
 
     def to_trajectory(self, robot: Robot) -> Trajectory:
@@ -443,9 +447,13 @@ def simulate(
     log = _SaturationLog(acts, robot.joint_names)
     u = np.zeros(n)
     ask = np.zeros(n)
-    saved = (float(m.opt.timestep), int(m.opt.integrator))
+    saved = (float(m.opt.timestep), int(m.opt.integrator), int(m.opt.disableflags))
     m.opt.timestep = h
     m.opt.integrator = int(INTEGRATORS[ran])
+    obstacles = {g: name for name, g in obstacle_geoms(m).items()}
+    touched = {"on": True, "steps": 0, "first": None} if obstacles else None
+    if obstacles:  # the arm meets the cell's obstacles as MuJoCo's contacts (load_robot turned them off)
+        m.opt.disableflags = int(m.opt.disableflags) & ~int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
     at = 0.0  # the time of the state being checked, for the error message
     # views into the data, and rows of per-sample records: the loop is Python, so every
     # attribute lookup and small array operation it saves counts
@@ -475,6 +483,8 @@ def simulate(
             # position- and velocity-dependent quantities (M, bias, passive) at the state of t_k
             mujoco.mj_fwdPosition(m, d)
             mujoco.mj_fwdVelocity(m, d)
+            if touched is not None and d.ncon:
+                _record_contact(m, d, obstacles, touched, at)
             if feedback:
                 zk = plan_rows[k]
                 accel = zk[2] + kd_j * (zk[1] - qvel) + kp_j * (zk[0] - qpos)
@@ -547,7 +557,7 @@ def simulate(
                     joint, what = culprit if culprit else _bad_value(robot, np.stack([qpos, qvel, qacc, u]))
                     raise _divergence(robot, controller, at, joint, what, h)
     finally:
-        m.opt.timestep, m.opt.integrator = saved
+        m.opt.timestep, m.opt.integrator, m.opt.disableflags = saved
 
     q, qd, qdd, tau, tau_act = (np.ascontiguousarray(a.T) for a in rec)
     return SimulationResult(
@@ -575,4 +585,18 @@ def simulate(
         friction=dry,
         joint_kinds=robot.joint_kinds,
         wall_seconds=clock.stop(),
+        contacts=touched,
     )
+
+
+def _record_contact(m: mujoco.MjModel, d: mujoco.MjData, obstacles: dict[int, str], touched: dict, t: float) -> None:
+    """Count a step whose contacts include an obstacle's; the first one's time, obstacle and geom."""
+    for c in d.contact[: d.ncon]:
+        g1, g2 = int(c.geom1), int(c.geom2)
+        if g1 in obstacles or g2 in obstacles:
+            touched["steps"] += 1
+            if touched["first"] is None:
+                ob, arm = (g1, g2) if g1 in obstacles else (g2, g1)
+                name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, arm) or f"geom {arm}"
+                touched["first"] = {"t": float(t), "obstacle": obstacles[ob], "geom": name, "depth": float(-c.dist)}
+            return

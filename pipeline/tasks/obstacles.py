@@ -19,6 +19,9 @@ from pipeline.model.robot import state_scale
 from pipeline.problem.terms.clearance import Clearance
 
 DEFAULT_CLEARANCE = 0.01  # m
+# m: a result keeps its clearance by MuJoCo's check to this (the exchange keeps the program's
+# distances to CLEARANCE_EXCHANGE_ATOL, and MuJoCo's are at least those)
+CLEARANCE_CHECK_ATOL = 2e-5
 OBSTACLE_KEYS = ("name", "shape", "size", "pos", "quat", "frame")
 CLEARANCE_KEYS = ("distance",)
 
@@ -108,3 +111,20 @@ def clearance_term(task, robot) -> Clearance:
                 f"{d[p]:.4g} m by the spheres that cover the arm; clearance {task.clearance:g} m)"
             )
     return term
+
+
+def clearance_record(task, robot, states, T: float) -> dict:
+    """What a result says of its clearance: the obstacles, the distance asked, and the least
+    distance MuJoCo finds between the arm's geoms and an obstacle on the continuous motion
+    (``states(t)`` sampled at :data:`~pipeline.model.obstacles.CHECK_RATE`), and where."""
+    from pipeline.model.obstacles import CHECK_RATE, least_clearance
+
+    t = np.linspace(0.0, T, max(2, int(np.ceil(T * CHECK_RATE)) + 1))
+    closest = least_clearance(robot.model, np.asarray(states(t))[0], t)
+    return {
+        "distance": task.clearance,
+        "obstacles": [ob.to_dict() for ob in task.obstacles],
+        "least": closest.to_dict() if closest is not None else None,
+        "kept": closest is not None and closest.distance >= task.clearance - CLEARANCE_CHECK_ATOL,
+        "checked_at_hz": CHECK_RATE,
+    }

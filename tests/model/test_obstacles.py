@@ -175,3 +175,23 @@ def test_bad_obstacles_are_refused_in_one_line(tmp_path, obstacles, message):
     with pytest.raises(InputError, match=message) as info:
         prepare(_six(tmp_path, obstacles, terms=4))
     assert "\n" not in str(info.value)
+
+
+def test_the_replay_runs_with_contacts_and_a_motion_through_the_obstacle_touches_it(tmp_path):
+    from pipeline.io.mcap_geometry import Geometry
+    from pipeline.sim import judging
+
+    exp = prepare(_six(tmp_path, terms=8))
+    res = driver.solve(exp.spec, exp.dynamics)
+    sim = bindings.simulate_experiment(exp, res)
+    assert sim.contacts == {"on": True, "steps": 0, "first": None}
+    assert judging.judge(sim).within
+    free = driver.solve(replace(exp.spec, constraints=()), exp.dynamics)
+    through = bindings.simulate_experiment(exp, free)
+    verdict = judging.judge(through)
+    assert through.contacts["steps"] > 0 and not verdict.within
+    assert verdict.message().startswith("the replay touched obstacle 'ball'")
+    # the recordings draw it: the scene's entity holds the ball beside the base's cylinder
+    drawn = Geometry(exp.robot)._primitives(0, None)
+    assert (len(drawn["spheres"]), len(drawn["cylinders"])) == (1, 1)
+    assert not Geometry(prepare(DATA / "task_6r.toml").robot)._primitives(0, None)["spheres"]
