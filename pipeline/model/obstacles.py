@@ -28,6 +28,7 @@ import mujoco
 import numpy as np
 
 from pipeline.errors import InputError
+from pipeline.model.rotations import axis_rotation, quat_mat
 
 OBSTACLE_BIT = 2  # contype / conaffinity bit of the obstacles, given to an arm without collision geoms
 OBSTACLE_PREFIX = "obstacle:"  # the added geoms' names: the obstacle's own after it
@@ -189,19 +190,17 @@ def _body_poses(m: mujoco.MjModel, q: ca.SX) -> dict[int, tuple]:
     """Every body's world pose ``(R, p)`` as CasADi expressions of the joint positions (the
     conventions of :mod:`pipeline.model.rnea`: displacements from ``qpos0``, hinges about their
     anchors)."""
-    from pipeline.model.rnea import _axis_rotation, _quat_mat
-
     pose: dict[int, tuple] = {0: (ca.SX.eye(3), ca.SX.zeros(3))}
     for b in range(1, m.nbody):
         R_parent, p_parent = pose[int(m.body_parentid[b])]
         offset = ca.DM(m.body_pos[b])
-        R, p = R_parent @ ca.DM(_quat_mat(m.body_quat[b])), p_parent + R_parent @ offset
+        R, p = R_parent @ ca.DM(quat_mat(m.body_quat[b])), p_parent + R_parent @ offset
         for j in range(int(m.body_jntadr[b]), int(m.body_jntadr[b]) + int(m.body_jntnum[b])):
             displacement = q[j] - float(m.qpos0[m.jnt_qposadr[j]])
             if int(m.jnt_type[j]) == mujoco.mjtJoint.mjJNT_HINGE:
                 anchor = ca.DM(m.jnt_pos[j])
                 anchor_world = p + R @ anchor
-                R = R @ _axis_rotation(np.array(m.jnt_axis[j]), displacement)
+                R = R @ axis_rotation(np.array(m.jnt_axis[j]), displacement)
                 p = anchor_world - R @ anchor
             else:
                 p = p + R @ (ca.DM(m.jnt_axis[j]) * displacement)
@@ -315,3 +314,17 @@ def least_clearance(m: mujoco.MjModel, q: np.ndarray, t: np.ndarray) -> Closest 
                     best = (float(d), name, g, float(t[k]))
     d, name, g, when = best
     return Closest(d, name, mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom {g}", when)
+
+
+def record_contact(m: mujoco.MjModel, d: mujoco.MjData, obstacles: dict[int, str], touched: dict, t: float) -> None:
+    """Count a step (of a replay) whose contacts include an obstacle's into ``touched``, and
+    record the first one's time, obstacle, geom of the arm and depth; ``obstacles``: geom -> name."""
+    for c in d.contact[: d.ncon]:
+        g1, g2 = int(c.geom1), int(c.geom2)
+        if g1 in obstacles or g2 in obstacles:
+            touched["steps"] += 1
+            if touched["first"] is None:
+                ob, arm = (g1, g2) if g1 in obstacles else (g2, g1)
+                name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, arm) or f"geom {arm}"
+                touched["first"] = {"t": float(t), "obstacle": obstacles[ob], "geom": name, "depth": float(-c.dist)}
+            return

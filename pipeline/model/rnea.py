@@ -48,6 +48,7 @@ import numpy as np
 from pipeline.errors import InputError
 from pipeline.model import friction
 from pipeline.model.robot import Robot
+from pipeline.model.rotations import axis_rotation, quat_mat
 
 _HINGE = int(mujoco.mjtJoint.mjJNT_HINGE)
 _SLIDE = int(mujoco.mjtJoint.mjJNT_SLIDE)
@@ -176,7 +177,7 @@ def _lumped_bodies(m: mujoco.MjModel) -> tuple[dict[int, int], dict[int, _Mass]]
         if not free[b] or h == 0:
             continue  # moving, with moving bodies below, or on the world itself
         R_p, p_p = rel.get(parent, (np.eye(3), np.zeros(3)))
-        host[b], rel[b] = h, (R_p @ _quat_mat(m.body_quat[b]), p_p + R_p @ np.asarray(m.body_pos[b]))
+        host[b], rel[b] = h, (R_p @ quat_mat(m.body_quat[b]), p_p + R_p @ np.asarray(m.body_pos[b]))
     masses: dict[int, _Mass] = {}
     for b in range(1, m.nbody):
         if b in host:
@@ -184,7 +185,7 @@ def _lumped_bodies(m: mujoco.MjModel) -> tuple[dict[int, int], dict[int, _Mass]]
         members = [(b, np.eye(3), np.zeros(3))] + [(s, *rel[s]) for s in host if host[s] == b]
         parts = []
         for s, R, p in members:
-            Ri = R @ _quat_mat(m.body_iquat[s])
+            Ri = R @ quat_mat(m.body_iquat[s])
             parts.append(
                 (
                     float(m.body_mass[s]),
@@ -206,18 +207,6 @@ def _lumped_bodies(m: mujoco.MjModel) -> tuple[dict[int, int], dict[int, _Mass]]
         lifted_at = sum(g * mi * c for mi, c, _, g in parts) / lifted if lifted > 0 else com
         masses[b] = _Mass(mass, com, inertia, lifted, lifted_at)
     return host, masses
-
-
-def _quat_mat(quat: np.ndarray) -> np.ndarray:
-    R = np.zeros(9)
-    mujoco.mju_quat2Mat(R, np.asarray(quat, dtype=float))
-    return R.reshape(3, 3)
-
-
-def _axis_rotation(axis: np.ndarray, angle: ca.SX) -> ca.SX:
-    """Rotation by ``angle`` about the unit ``axis`` (Rodrigues), as ``mju_axisAngle2Quat``."""
-    K = ca.DM([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
-    return ca.DM.eye(3) + ca.sin(angle) * K + (1.0 - ca.cos(angle)) * (K @ K)
 
 
 def _at_point(w: ca.SX, dw: ca.SX, v: ca.SX, a: ca.SX, r: ca.DM) -> tuple[ca.SX, ...]:
@@ -252,7 +241,7 @@ def build_arm_functions(robot: Robot) -> ArmFunctions:
     bodies = [b for b in range(1, m.nbody) if b not in merged]  # parents before children
     for b in bodies:
         parent = int(m.body_parentid[b])
-        R0 = ca.DM(_quat_mat(m.body_quat[b]))
+        R0 = ca.DM(quat_mat(m.body_quat[b]))
         offset = ca.DM(m.body_pos[b])
         w, dw, v, a = (R0.T @ x for x in _at_point(*motion[parent], offset))
         R_world, p_world = pose[parent][0] @ R0, pose[parent][1] + pose[parent][0] @ offset
@@ -266,7 +255,7 @@ def build_arm_functions(robot: Robot) -> ArmFunctions:
                 w, dw, v, a = _at_point(w, dw, v, a, anchor)
                 dw = dw + u * qdd[j] + ca.cross(w, u * qd[j])
                 w = w + u * qd[j]
-                Rj = _axis_rotation(np.array(m.jnt_axis[j]), displacement)
+                Rj = axis_rotation(np.array(m.jnt_axis[j]), displacement)
                 w, dw, v, a = _at_point(*(Rj.T @ x for x in (w, dw, v, a)), -anchor)
                 anchor_world = p_world + R_world @ anchor
                 R_world = R_world @ Rj

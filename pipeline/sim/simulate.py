@@ -75,8 +75,8 @@ from pipeline.errors import InputError
 from pipeline.model import friction
 from pipeline.model.dynamics import Dynamics, MujocoDynamics
 from pipeline.model.kinematics import end_effector_path
+from pipeline.model.obstacles import obstacle_geoms, record_contact
 from pipeline.model.robot import Robot
-from pipeline.model.obstacles import obstacle_geoms
 from pipeline.sim.actuators import Saturation, _SaturationLog, actuator_map
 from pipeline.sim.judging import FrictionComparison, friction_comparison, friction_model
 from pipeline.sim.stepping import (
@@ -484,7 +484,7 @@ def simulate(
             mujoco.mj_fwdPosition(m, d)
             mujoco.mj_fwdVelocity(m, d)
             if touched is not None and d.ncon:
-                _record_contact(m, d, obstacles, touched, at)
+                record_contact(m, d, obstacles, touched, at)
             if feedback:
                 zk = plan_rows[k]
                 accel = zk[2] + kd_j * (zk[1] - qvel) + kp_j * (zk[0] - qpos)
@@ -587,16 +587,3 @@ def simulate(
         wall_seconds=clock.stop(),
         contacts=touched,
     )
-
-
-def _record_contact(m: mujoco.MjModel, d: mujoco.MjData, obstacles: dict[int, str], touched: dict, t: float) -> None:
-    """Count a step whose contacts include an obstacle's; the first one's time, obstacle and geom."""
-    for c in d.contact[: d.ncon]:
-        g1, g2 = int(c.geom1), int(c.geom2)
-        if g1 in obstacles or g2 in obstacles:
-            touched["steps"] += 1
-            if touched["first"] is None:
-                ob, arm = (g1, g2) if g1 in obstacles else (g2, g1)
-                name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, arm) or f"geom {arm}"
-                touched["first"] = {"t": float(t), "obstacle": obstacles[ob], "geom": name, "depth": float(-c.dist)}
-            return
