@@ -32,12 +32,16 @@ def _task_example() -> str:
     return blocks[0][1]
 
 
-def _cycle_example() -> str:
-    """The ```toml block of the "Work cycles" section."""
-    section = README[README.index("## Work cycles") :]
+def _section_example(heading: str) -> str:
+    """The one ```toml block of the README's section ``heading``."""
+    section = README[README.index(f"## {heading}\n") :]
     section = section[: section.index("\n## ", 1)]
     (block,) = _fenced(section, "toml")
     return block[1]
+
+
+def _cycle_example() -> str:
+    return _section_example("Work cycles")
 
 
 def test_the_cycle_example_is_a_cycle(tmp_path):
@@ -95,7 +99,9 @@ def test_every_task_file_key_is_in_the_example():
     from pipeline.problem.actuators import FIELDS
     from pipeline.tasks.schema import FREE_TABLES, LIMIT_KINDS, SCHEMA
 
-    text = _task_example() + "\n" + _cycle_example()
+    from pipeline.tasks.obstacles import CLEARANCE_KEYS, OBSTACLE_KEYS
+
+    text = _task_example() + "\n" + _cycle_example() + "\n" + _section_example("Obstacles")
     lines = text.splitlines()
     tables = {None: []}
     current = None
@@ -115,6 +121,7 @@ def test_every_task_file_key_is_in_the_example():
         assert table in keys, f"[{table}] is not in the README's example"
     assert set(LIMIT_KINDS) | {"enforce"} <= keys["limits"]
     assert set(LAYOUT_SCHEMA) <= keys["layout"]
+    assert set(OBSTACLE_KEYS) <= keys["obstacles"] and set(CLEARANCE_KEYS) <= keys["clearance"]
     actuators = "\n".join(tables["actuators"])
     missing = [f for f in FIELDS if not re.search(rf"\b{f}\b", actuators)]
     assert not missing, f"[actuators] fields missing from the README: {missing}"

@@ -39,6 +39,7 @@ SETTINGS = {
     "integrator_choice",
     "friction",
     "wall_seconds",
+    "contacts",
 }
 FIELDS = {
     "max_torque_error",
@@ -142,6 +143,7 @@ def test_results_are_plain_data(solved):
     assert d["integrator"] == d["model_integrator"] == "rk4" and not d["integrator_overridden"]
     assert d["saturated"] is False and d["saturation"] == []
     assert d["friction"] is None and d["integrator_choice"]["integrator"] == "rk4" and d["wall_seconds"] > 0
+    assert d["contacts"] is None  # no obstacles: no contacts looked for
     assert d["integrator_choice"]["reason"].startswith("chosen from the model")  # no damping: rk4
     for key in FIELDS:
         assert len(d[key]) == 2 and all(isinstance(x, float) for x in d[key])
