@@ -97,9 +97,8 @@ def test_the_task_file_example_loads_and_binds_to_its_model(tmp_path):
 def test_every_task_file_key_is_in_the_example():
     from pipeline.layout.study import LAYOUT_SCHEMA
     from pipeline.problem.actuators import FIELDS
-    from pipeline.tasks.schema import FREE_TABLES, LIMIT_KINDS, SCHEMA
-
     from pipeline.tasks.obstacles import CLEARANCE_KEYS, OBSTACLE_KEYS
+    from pipeline.tasks.schema import FREE_TABLES, LIMIT_KINDS, SCHEMA
 
     text = _task_example() + "\n" + _cycle_example() + "\n" + _section_example("Obstacles")
     lines = text.splitlines()

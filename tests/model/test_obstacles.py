@@ -195,3 +195,20 @@ def test_the_replay_runs_with_contacts_and_a_motion_through_the_obstacle_touches
     drawn = Geometry(exp.robot)._primitives(0, None)
     assert (len(drawn["spheres"]), len(drawn["cylinders"])) == (1, 1)
     assert not Geometry(prepare(DATA / "task_6r.toml").robot)._primitives(0, None)["spheres"]
+
+
+def test_every_leg_of_a_cycle_keeps_the_clearance(tmp_path):
+    from pipeline.tasks.cycle import prepare_cycle
+    from pipeline.tasks.obstacles import clearance_record
+
+    stations = "[[stations]]\nq = [-45.0, -30.0, 60.0, -45.0, -40.0, -45.0]\n"
+    stations += "[[stations]]\nq = [45.0, 50.0, -30.0, 45.0, 50.0, 45.0]\n" + stations
+    text = SIX.format(model=DATA / "arm6r.xml", terms=8, obstacles=BALL)
+    text = text.replace(text[text.index("[boundary]") : text.index("[program]")], stations)
+    cycle = prepare_cycle(_task(tmp_path, text))
+    assert len(cycle.legs) == 2
+    for leg in cycle.legs:
+        r, _ = bindings.solve_experiment(leg.experiment)
+        assert r.converged
+        record = clearance_record(leg.experiment.task, leg.experiment.robot, r.states, r.T)
+        assert record["kept"] and record["least"]["obstacle"] == "ball", record
