@@ -382,9 +382,13 @@ def minimize(nlp: NLP, x0: Sequence[float] | np.ndarray, options: Options | None
             y = y_new
             if y[-1] < -delta or status is not Status.CONVERGED:
                 break
-            # the least violation no longer falls as r1 does: none found below 0 (the duality
-            # bound a - m r1 would prove it only for convex constraints, which these are not)
-            if y[-1] > 0 and a_prev - y[-1] <= 1e-6 * (abs(y[-1]) + delta):
+            # a no longer falls as r1 does: above 0, no interior point found (the duality bound
+            # a - m r1 would prove it only for convex constraints, which these are not); below 0,
+            # an interior point with the largest margin the constraints allow, which may be less
+            # than delta (a bound met with little room beside others of large values: the margin
+            # of 1e-3 of the largest |g| could not be reached, and phase 1 ran on for hundreds of
+            # Newton steps at ever smaller r)
+            if a_prev - y[-1] <= 1e-6 * (abs(y[-1]) + delta):
                 break
             a_prev = y[-1]
             r1 /= opts.r_factor

@@ -172,3 +172,15 @@ def test_reports_an_infeasible_problem():
     nlp = sumt.FunctionNLP(1, lambda x: x[0] ** 2, [lambda x: x[0] - 1.0, lambda x: -x[0]])
     res = sumt.minimize(nlp, [0.5], sumt.Options(max_outer=8))
     assert res.status is sumt.Status.INFEASIBLE and not res.converged
+
+
+def test_phase_one_ends_at_the_margin_the_constraints_allow():
+    # a constraint of large values (1e4) beside one whose largest margin is 1e-3 (at x = 0.5):
+    # phase 1's margin of 1e-3 of the largest |g| (10) cannot be reached; it must stop once its
+    # auxiliary variable no longer falls (it ran on for hundreds of Newton steps at ever smaller r)
+    g = [lambda x: 1e4 - x[0], lambda x: 1e-3 - (x[0] - 0.5) ** 2]
+    res = sumt.minimize(sumt.FunctionNLP(1, lambda x: (x[0] - 0.6) ** 2, g), [0.6])
+    assert res.converged
+    phase_one = res.newton_iterations - sum(stage.newton_iterations for stage in res.history)
+    assert phase_one < 80  # 64 (and 124 when it ran on to its last stage)
+    assert res.x[0] == pytest.approx(0.5 + np.sqrt(1e-3), abs=1e-5)
