@@ -42,12 +42,15 @@ def run(args: argparse.Namespace) -> int:
     cycle = prepare_cycle(Path(args.task))
     results, legs = [], []
     for leg in cycle.legs:
-        common.say(f"cycle: leg {leg.index} of {len(cycle.legs)} (T = {leg.T:g} s)")
+        common.say(f"cycle: {leg.name}, motion {len(results) + 1} of {len(cycle.legs)} (T = {leg.T:g} s)")
         r, _ = bindings.solve_experiment(leg.experiment, log=common.say)
         if r is None:
             raise InputError(f"[[legs]] {leg.index}: no start of its multi-start converged")
         results.append(r)
-        legs.append({"leg": leg.index, **result_record(leg.experiment, r)})
+        through = [
+            {"station": i + 1, "t": f * r.T} for i, (f, _q) in zip(leg.spans[:-1], leg.experiment.task.via, strict=True)
+        ]
+        legs.append({"leg": leg.index, "legs": list(leg.spans), "passed": through, **result_record(leg.experiment, r)})
     failed = [(leg, r) for leg, r in zip(cycle.legs, results, strict=True) if not r.converged]
     total = sum(r.objective_value for r in results)
     cycle_time = sum(r.T for r in results) + cycle.dwell
@@ -67,11 +70,18 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         common.print_json(record)
     else:
-        print(f"cycle     {cycle.task.name} ({args.task}): {len(cycle.stations)} stations, {len(cycle.legs)} legs")
+        motions = (
+            f", {len(cycle.legs)} motion{'s' * (len(cycle.legs) > 1)} from rest to rest"
+            if len(cycle.legs) < len(cycle.stations) - 1
+            else ""
+        )
+        print(
+            f"cycle     {cycle.task.name} ({args.task}): {len(cycle.stations)} stations, {len(cycle.stations) - 1} legs{motions}"
+        )
         for leg, r in zip(cycle.legs, results, strict=True):
             load = f", payload {leg.payload.describe()}" if leg.payload is not None else ""
             print(
-                f"  leg {leg.index}: T {r.T:.5f} s, {r.spec.objective} {r.objective_value:.6f}, {r.status.value}"
+                f"  {leg.name}: T {r.T:.5f} s, {r.spec.objective} {r.objective_value:.6f}, {r.status.value}"
                 f" ({r.spec.n_terms} terms){load}"
             )
         print(f"objective {record['objective']}: {total:.6f} (the legs' sum)")
@@ -80,7 +90,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"wrote     {f}")
     if failed:
         leg, r = failed[0]
-        print(f"error: leg {leg.index} did not converge: {r.status.value}; {r.message}".rstrip("; "), file=sys.stderr)
+        print(f"error: {leg.name} did not converge: {r.status.value}; {r.message}".rstrip("; "), file=sys.stderr)
         return common.EXIT_NOT_CONVERGED
     return common.EXIT_OK
 
@@ -108,13 +118,16 @@ def cycle_samples(cycle, results: list, rate: float):
 
     for k, (leg, r) in enumerate(zip(cycle.legs, results, strict=True)):
         exp = leg.experiment
-        start = cycle.stations[k]
+        start = cycle.stations[leg.index - 1]
         if start.dwell > 0:
             held(exp, exp.spec.boundary.q0, start.dwell)
             t0 += start.dwell
         s = sample_motion(r.states, exp.dynamics, r.T, exp.robot, rate)
         parts.append((t0 + s.time, s.position, s.velocity, s.acceleration, s.effort))
-        bounds.append({"leg": leg.index, "t_start": t0, "t_end": t0 + r.T})
+        passed = [
+            {"station": i + 1, "t": t0 + f * r.T} for i, (f, _q) in zip(leg.spans[:-1], exp.task.via, strict=True)
+        ]
+        bounds.append({"leg": leg.index, "legs": list(leg.spans), "t_start": t0, "t_end": t0 + r.T, "passed": passed})
         t0 += r.T
     last, exp = cycle.stations[-1], cycle.legs[-1].experiment
     if last.dwell > 0:

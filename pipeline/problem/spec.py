@@ -17,6 +17,7 @@ from pipeline.problem.actuators import Drives
 from pipeline.problem.objectives import OBJECTIVES
 from pipeline.problem.terms.limits import BOUND_KINDS  # rows of Bounds.lower / Bounds.upper
 from pipeline.ritz.expansion import DEFAULT_BASE, FAMILIES, RECOMMENDED_FAMILY, Boundary, Expansion, family_of
+from pipeline.ritz.via import ViaExpansion, check_via
 
 QUADRATURES = ("gauss-legendre", "romberg")
 HESSIANS = ("auto", "exact", "gauss-newton")
@@ -105,6 +106,7 @@ class ProgramSpec:
     bounds: Bounds | None = None  # pointwise bounds on the motion (None: none); see Limits.bounds()
     drives: Drives | None = None  # the drives' model (the electrical-energy objective needs it)
     constraints: tuple = ()  # further constraint terms (pipeline.problem.terms), after the bounds
+    via: tuple = ()  # pipeline.ritz.via.ViaPoints: configurations passed without stopping (s_k, Q_k)
 
     def __post_init__(self) -> None:
         if self.hessian not in HESSIANS:
@@ -122,6 +124,8 @@ class ProgramSpec:
             isinstance(self.n_terms, bool) or not isinstance(self.n_terms, int | np.integer) or self.n_terms < 0
         ):
             raise InputError(f'number of terms must be an integer >= 0 or "auto", got {self.n_terms!r}')
+        if self.via:
+            check_via(self.via, self.boundary)
         if self.bounds is not None and self.bounds.lower.shape[1] != self.boundary.n:
             raise InputError(
                 f"bounds have {self.bounds.lower.shape[1]} joints, the boundary conditions {self.boundary.n}"
@@ -141,7 +145,8 @@ class ProgramSpec:
         if exp is None:
             if self.auto_terms:
                 raise ValueError('n_terms = "auto" has no expansion until the solver picks the count')
-            exp = Expansion(self.boundary, self.base, self.terms, self.n_terms)
+            args = (self.boundary, self.base, self.terms, self.n_terms)
+            exp = ViaExpansion(*args, self.via) if self.via else Expansion(*args)
             object.__setattr__(self, "_expansion", exp)  # a cache, not a field: frozen all the same
         return exp
 

@@ -11,8 +11,11 @@ Every leg starts and ends at rest, so the legs are independent programs: the cyc
 each leg's optimum (the task's objective and settings, each leg on the model with its own
 payload), its objective the sum of the legs', its cycle time the legs' times and the dwells.
 A leg is an :class:`~pipeline.tasks.experiment.Experiment` like any task's, so it solves,
-collocates, exports and replays as one. Passing a station without stopping (a velocity there,
-the legs then one program) is not built.
+collocates, exports and replays as one. A station may be passed without stopping
+(``stop = false``): the legs either side are then one motion through it
+(:mod:`pipeline.ritz.via`), at the time the legs' T give it (their shares of the motion's
+time; a least time scales the motion, shares kept), its velocity and acceleration free and
+continuous.
 """
 
 from __future__ import annotations
@@ -27,7 +30,7 @@ from pipeline.model.payload import Payload, payload_from
 from pipeline.tasks.experiment import Experiment, prepare
 from pipeline.tasks.schema import Task, _check, load_task
 
-STATION_KEYS = ("q", "dwell")
+STATION_KEYS = ("q", "dwell", "stop")
 LEG_KEYS = ("T", "payload")
 PAYLOAD_KEYS = ("mass", "com", "inertia")
 
@@ -36,14 +39,27 @@ PAYLOAD_KEYS = ("mass", "com", "inertia")
 class Station:
     q: tuple[float, ...]  # task units
     dwell: float = 0.0  # s held here before the next leg leaves
+    stop: bool = True  # False: passed through without stopping (the legs either side one motion)
 
 
 @dataclass(frozen=True)
 class Leg:
-    index: int  # 1-based
+    """One motion of the cycle, from rest to rest: a leg, or the legs joined by stations it
+    passes through (``spans``, their 1-based numbers)."""
+
+    index: int  # 1-based: its first leg's
     T: float
     payload: Payload | None
-    experiment: Experiment  # the leg's program (stations index-1 -> index, at rest)
+    experiment: Experiment  # its program (station index - 1 to the station after its last leg)
+    spans: tuple[int, ...] = ()
+
+    @property
+    def name(self) -> str:
+        legs = self.spans or (self.index,)
+        if len(legs) == 1:
+            return f"leg {legs[0]}"
+        through = ", ".join(str(i + 1) for i in legs[:-1])
+        return f"legs {legs[0]}-{legs[-1]} (through station{'s' * (len(legs) > 2)} {through})"
 
 
 @dataclass(frozen=True)
@@ -100,7 +116,12 @@ def read_cycle(path: str | Path) -> tuple[Task, tuple[Station, ...], list[dict]]
         if len(q) != n:
             raise InputError(f"{where} q: expected {n} values (as the first station), got {len(q)}")
         dwell = _check(f"{where} dwell", "nonnegnumber", s["dwell"]) if "dwell" in s else 0.0
-        stations.append(Station(q, dwell))
+        stop = _check(f"{where} stop", "bool", s["stop"]) if "stop" in s else True
+        if not stop and i in (1, len(raw["stations"])):
+            raise InputError(f"{where} stop: a cycle starts and ends at rest; only a station between may be passed")
+        if not stop and dwell:
+            raise InputError(f"{where} dwell: a station passed without stopping has no dwell")
+        stations.append(Station(q, dwell, stop))
     for i in range(1, len(stations)):
         if stations[i].q == stations[i - 1].q:
             raise InputError(
@@ -120,6 +141,12 @@ def read_cycle(path: str | Path) -> tuple[Task, tuple[Station, ...], list[dict]]
         T = _check(f"{where} T", "posnumber", leg["T"]) if "T" in leg else task.program.T
         payload = _payload(f"{where} payload", leg["payload"]) if "payload" in leg else task.payload
         legs.append({"T": T, "payload": payload})
+    for i, st in enumerate(stations[1:-1], 2):
+        if not st.stop and legs[i - 2]["payload"] != legs[i - 1]["payload"]:
+            raise InputError(
+                f"{path}: [[stations]] {i}: stop: the payload changes there (legs {i - 1} and {i}): "
+                "a part is picked or placed at rest"
+            )
     return task, tuple(stations), legs
 
 
@@ -134,25 +161,41 @@ def prepare_cycle(path: str | Path) -> Cycle:
     zeros = (0.0,) * len(task.q0)
     robots: dict[Payload | None, Any] = {}
     legs = []
-    for i, leg in enumerate(settings, 1):
-        a, b = stations[i - 1], stations[i]
-        program = replace(task.program, T=leg["T"])
+    for spans in _motions(stations):
+        first, last = spans[0], spans[-1]
+        times = [settings[i - 1]["T"] for i in spans]
+        T = float(sum(times))
+        # a passed station at its leg's share of the motion's time (the legs' T set the shares)
+        via = tuple((float(sum(times[: k + 1])) / T, stations[i].q) for k, i in enumerate(spans[:-1]))
+        payload = settings[first - 1]["payload"]
         leg_task = replace(
             task,
-            q0=a.q,
-            qT=b.q,
+            q0=stations[first - 1].q,
+            qT=stations[last].q,
             qd0=zeros,
             qdT=zeros,
             qdd0=zeros,
             qddT=zeros,
-            payload=leg["payload"],
-            program=program,
+            payload=payload,
+            program=replace(task.program, T=T),
             cycle=False,
+            via=via,
         )
         try:
-            exp = prepare(leg_task, robots.get(leg["payload"]))
+            exp = prepare(leg_task, robots.get(payload))
         except InputError as exc:
-            raise InputError(f"[[legs]] {i} (stations {i} -> {i + 1}): {exc}") from None
-        robots.setdefault(leg["payload"], exp.robot)
-        legs.append(Leg(i, leg["T"], leg["payload"], exp))
+            what = f"[[legs]] {first}" if len(spans) == 1 else f"[[legs]] {first}-{last}"
+            raise InputError(f"{what} (stations {first} -> {last + 1}): {exc}") from None
+        robots.setdefault(payload, exp.robot)
+        legs.append(Leg(first, T, payload, exp, tuple(spans)))
     return Cycle(task, stations, tuple(legs))
+
+
+def _motions(stations: tuple[Station, ...]) -> list[list[int]]:
+    """The cycle's motions from rest to rest: runs of legs (1-based) joined by passed stations."""
+    out: list[list[int]] = [[]]
+    for i in range(1, len(stations)):
+        out[-1].append(i)
+        if stations[i].stop and i < len(stations) - 1:
+            out.append([])
+    return out

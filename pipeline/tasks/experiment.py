@@ -153,6 +153,10 @@ def prepare(task: Task | str | Path, robot: Robot | None = None) -> Experiment:
     dyn = _dynamics(task, robot)
     limits = task_limits(task, robot)
     spec = replace(program_spec(task, boundary, limits if task.enforce_limits else None), drives=drive)
+    if task.via:  # a cycle's stations passed through: in SI units, at their fractions of T
+        k = state_scale(robot)
+        via = tuple((float(f), tuple((np.array(q, dtype=float) * k).tolist())) for f, q in task.via)
+        spec = replace(spec, via=via)
     if task.obstacles:  # the arm kept clear of them (its stations checked first)
         spec = replace(spec, constraints=(*spec.constraints, clearance_term(task, robot)))
     return Experiment(task=task, robot=robot, dynamics=dyn, spec=spec, limits=limits)

@@ -105,6 +105,7 @@ class Task:
     cycle: bool = False  # the file lists [[stations]]: `cycle` runs it (this task: its first leg)
     obstacles: tuple = ()  # pipeline.model.obstacles.Obstacle, kept clear of by `clearance` (m)
     clearance: float = 0.0
+    via: tuple = ()  # (fraction of T, q in task units): a cycle's stations passed without stopping
 
     def where(self, table: str | None, key: str) -> str:
         """How errors name a key of this file: ``path: [table] key``."""
@@ -180,8 +181,7 @@ T_FLOOR = 1e-6  # s: the shortest traveling time a task may ask for (no arm move
 
 
 def _as_float(v: Any) -> float | None:
-    """``v`` as a float, or None where it is not a number or does not fit a float (an integer
-    beyond 1.8e308: ``float`` of it raises OverflowError)."""
+    """``v`` as a float, or None where it is not a number or does not fit one (OverflowError)."""
     if isinstance(v, bool) or not isinstance(v, int | float):
         return None
     try:

@@ -152,3 +152,108 @@ def test_a_cycle_given_to_a_one_motion_command_is_refused(tmp_path, command):
     assert proc.returncode == 2 and proc.stdout == ""
     (line,) = proc.stderr.strip().splitlines()[-1:]
     assert line == f"error: {task}: [[stations]]: a work cycle; run `pipeline cycle {task}`", proc.stderr
+
+
+# the least-time cycle through one station: every joint within 180 deg/s and 458 deg/s^2 (8 rad/s^2)
+THROUGH = f"""name = "3R least time through a station"
+model = "{ROOT / "models" / "arm3r.xml"}"
+[[stations]]
+q = [0.0, 0.0, 0.0]
+[[stations]]
+q = [60.0, -40.0, 50.0]
+{{stop}}
+[[stations]]
+q = [120.0, 20.0, -30.0]
+[program]
+T = 1.0
+objective = "time"
+terms = "bspline"
+base = "cubic"
+n_terms = 64
+[limits]
+velocity = {{{{ joint1 = 180.0, joint2 = 180.0, joint3 = 180.0 }}}}
+acceleration = {{{{ joint1 = 458.3662361046586, joint2 = 458.3662361046586, joint3 = 458.3662361046586 }}}}
+"""
+
+
+def _ruckig_duration(q0, q1, v: float, a: float) -> float:
+    """Ruckig's least time from rest to rest within speed v and acceleration a (no jerk limit)."""
+    ruckig = pytest.importorskip("ruckig")
+    n = len(q0)
+    inp = ruckig.InputParameter(n)
+    inp.current_position, inp.target_position = list(q0), list(q1)
+    inp.current_velocity = inp.current_acceleration = inp.target_velocity = inp.target_acceleration = [0.0] * n
+    inp.max_velocity, inp.max_acceleration, inp.max_jerk = [v] * n, [a] * n, [np.inf] * n
+    traj = ruckig.Trajectory(n)
+    assert ruckig.Ruckig(n).calculate(inp, traj) == ruckig.Result.Working
+    return traj.duration
+
+
+def _solve_cycle(path):
+    cycle = prepare_cycle(path)
+    results = [driver.solve(leg.experiment.spec, leg.experiment.dynamics) for leg in cycle.legs]
+    assert all(r.converged for r in results)
+    return cycle, results
+
+
+def test_a_least_time_cycle_stopping_at_each_station_is_its_legs_ruckig_durations_and_passing_is_faster(tmp_path):
+    stops, passes = tmp_path / "stops.toml", tmp_path / "passes.toml"
+    stops.write_text(THROUGH.format(stop=""))
+    passes.write_text(THROUGH.format(stop="stop = false"))
+    cycle, results = _solve_cycle(stops)
+    q = [np.radians(s.q) for s in cycle.stations]
+    ruckig = sum(_ruckig_duration(a, b, np.pi, 8.0) for a, b in zip(q[:-1], q[1:], strict=True))
+    stopping = sum(r.T for r in results)
+    # never below (the limits hold on the continuous motion, to their tolerance of 5e-5), within 0.5 %
+    assert ruckig * (1 - 5e-5) <= stopping <= 1.005 * ruckig, (stopping, ruckig)
+    through, (one,) = _solve_cycle(passes)
+    assert len(through.legs) == 1 and through.legs[0].spans == (1, 2)
+    assert 0.99 * ruckig > one.T  # measured 1.5205 s against 1.5607 s
+    # it passes station 2 at its share of the time, moving, and keeps the limits between nodes
+    ((fraction, _),) = through.legs[0].experiment.task.via
+    z = one.states(np.array([fraction * one.T]))
+    assert np.allclose(z[0][:, 0], q[1], atol=1e-12) and np.max(np.abs(z[1][:, 0])) > 1.0
+    t = np.linspace(0.0, one.T, 4001)
+    speeds = np.abs(one.states(t)[1])
+    assert speeds.max() <= np.pi * (1 + 1e-4)
+
+
+def test_passing_a_station_costs_less_effort_than_stopping_there(tmp_path):
+    # each at its optimum (automatic terms): the motion through has one expansion for both legs
+    text = f"""name = "2R through a station"
+model = "{ARM}"
+[[stations]]
+q = [70.0, 210.0]
+[[stations]]
+q = [45.0, 315.0]
+stop = false
+[[stations]]
+q = [100.0, 250.0]
+[program]
+T = 0.5
+base = "cubic"
+"""
+    passes, stops = tmp_path / "passes.toml", tmp_path / "stops.toml"
+    passes.write_text(text)
+    stops.write_text(text.replace("stop = false", ""))
+    _, (one,) = _solve_cycle(passes)
+    _, legs = _solve_cycle(stops)
+    stopping = sum(r.objective_value for r in legs)
+    assert pytest.approx(1.0) == one.T and one.objective_value < 0.97 * stopping, (one.objective_value, stopping)
+
+
+@pytest.mark.parametrize(
+    ("change", "said"),
+    [
+        (lambda s: s.replace("dwell = 0.3", "dwell = 0.3\nstop = false"), "a cycle starts and ends at rest"),
+        (lambda s: s.replace("dwell = 0.2", "stop = false\ndwell = 0.2"), "passed without stopping has no dwell"),
+        (lambda s: s.replace("dwell = 0.2", "stop = false"), "the payload changes there"),
+        (lambda s: s.replace("dwell = 0.2", "stop = 1"), "stop: expected true or false"),
+    ],
+)
+def test_a_station_that_cannot_be_passed_is_one_line(tmp_path, change, said):
+    task = tmp_path / "bad.toml"
+    task.write_text(change(CYCLE))
+    with pytest.raises(InputError, match=said) as err:
+        read_cycle(task)
+    assert "\n" not in str(err.value)
