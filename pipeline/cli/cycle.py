@@ -47,10 +47,9 @@ def run(args: argparse.Namespace) -> int:
         if r is None:
             raise InputError(f"[[legs]] {leg.index}: no start of its multi-start converged")
         results.append(r)
-        through = [
-            {"station": i + 1, "t": f * r.T} for i, (f, _q) in zip(leg.spans[:-1], leg.experiment.task.via, strict=True)
-        ]
-        legs.append({"leg": leg.index, "legs": list(leg.spans), "passed": through, **result_record(leg.experiment, r)})
+        legs.append(
+            {"leg": leg.index, "legs": list(leg.spans), "passed": leg.passed(r.T), **result_record(leg.experiment, r)}
+        )
     failed = [(leg, r) for leg, r in zip(cycle.legs, results, strict=True) if not r.converged]
     total = sum(r.objective_value for r in results)
     cycle_time = sum(r.T for r in results) + cycle.dwell
@@ -75,9 +74,8 @@ def run(args: argparse.Namespace) -> int:
             if len(cycle.legs) < len(cycle.stations) - 1
             else ""
         )
-        print(
-            f"cycle     {cycle.task.name} ({args.task}): {len(cycle.stations)} stations, {len(cycle.stations) - 1} legs{motions}"
-        )
+        counts = f"{len(cycle.stations)} stations, {len(cycle.stations) - 1} legs{motions}"
+        print(f"cycle     {cycle.task.name} ({args.task}): {counts}")
         for leg, r in zip(cycle.legs, results, strict=True):
             load = f", payload {leg.payload.describe()}" if leg.payload is not None else ""
             print(
@@ -116,7 +114,7 @@ def cycle_samples(cycle, results: list, rate: float):
         tau = np.asarray(exp.dynamics.torque(z[0], z[1], z[2]), dtype=float)
         parts.append((t0 + t, z[0].T, z[1].T, z[2].T, tau.T))
 
-    for k, (leg, r) in enumerate(zip(cycle.legs, results, strict=True)):
+    for leg, r in zip(cycle.legs, results, strict=True):
         exp = leg.experiment
         start = cycle.stations[leg.index - 1]
         if start.dwell > 0:
@@ -124,10 +122,9 @@ def cycle_samples(cycle, results: list, rate: float):
             t0 += start.dwell
         s = sample_motion(r.states, exp.dynamics, r.T, exp.robot, rate)
         parts.append((t0 + s.time, s.position, s.velocity, s.acceleration, s.effort))
-        passed = [
-            {"station": i + 1, "t": t0 + f * r.T} for i, (f, _q) in zip(leg.spans[:-1], exp.task.via, strict=True)
-        ]
-        bounds.append({"leg": leg.index, "legs": list(leg.spans), "t_start": t0, "t_end": t0 + r.T, "passed": passed})
+        bounds.append(
+            {"leg": leg.index, "legs": list(leg.spans), "t_start": t0, "t_end": t0 + r.T, "passed": leg.passed(r.T, t0)}
+        )
         t0 += r.T
     last, exp = cycle.stations[-1], cycle.legs[-1].experiment
     if last.dwell > 0:

@@ -53,6 +53,12 @@ class Leg:
     experiment: Experiment  # its program (station index - 1 to the station after its last leg)
     spans: tuple[int, ...] = ()
 
+    def passed(self, T: float, t0: float = 0.0) -> list[dict]:
+        """The stations it passes (1-based numbers) and when, for a motion of duration ``T``
+        starting at ``t0``."""
+        via = self.experiment.task.via
+        return [{"station": i + 1, "t": t0 + f * T} for i, (f, _q) in zip(self.spans[:-1], via, strict=True)]
+
     @property
     def name(self) -> str:
         legs = self.spans or (self.index,)

@@ -5,6 +5,7 @@ leg's torques are those of the model carrying it, and a cycle no motion can be i
 
 from __future__ import annotations
 
+import itertools
 import json
 import subprocess
 import sys
@@ -202,7 +203,7 @@ def test_a_least_time_cycle_stopping_at_each_station_is_its_legs_ruckig_duration
     passes.write_text(THROUGH.format(stop="stop = false"))
     cycle, results = _solve_cycle(stops)
     q = [np.radians(s.q) for s in cycle.stations]
-    ruckig = sum(_ruckig_duration(a, b, np.pi, 8.0) for a, b in zip(q[:-1], q[1:], strict=True))
+    ruckig = sum(_ruckig_duration(a, b, np.pi, 8.0) for a, b in itertools.pairwise(q))
     stopping = sum(r.T for r in results)
     # never below (the limits hold on the continuous motion, to their tolerance of 5e-5), within 0.5 %
     assert ruckig * (1 - 5e-5) <= stopping <= 1.005 * ruckig, (stopping, ruckig)
