@@ -72,6 +72,7 @@ from pipeline.problem.program import check_program, program_terms
 from pipeline.problem.spec import ProgramSpec, states
 from pipeline.problem.terms import Term
 from pipeline.ritz.expansion import Expansion
+from pipeline.ritz.via import ViaExpansion
 from pipeline.status import SolveStatus, ipopt_status
 from pipeline.util import budget
 from pipeline.util.interrupts import raised_after
@@ -251,7 +252,24 @@ def _point_functions(robot: Robot) -> tuple[dict[str, ca.Function], Any]:
     }, arm
 
 
-def _build(robot: Robot, terms: list[Term], free_T: bool, N: int, accelerations: bool) -> _Transcription:
+def _through(Q, V, N: int, via) -> list:
+    """Passed stations (``via``: fractions of T and configurations) as equalities: the state on
+    each Hermite-Simpson interval is the cubic of its end values and slopes, taken at the
+    station's time exactly."""
+    h, rows = 1.0 / (N - 1), []
+    for s_k, q_k in via:
+        i = min(int(s_k * (N - 1)), N - 2)  # the interval from node i to node i + 1
+        u = s_k * (N - 1) - i
+        h00, h10, h01, h11 = 2 * u**3 - 3 * u**2 + 1, u**3 - 2 * u**2 + u, 3 * u**2 - 2 * u**3, u**3 - u**2
+        a, b = 2 * i, 2 * i + 2  # their points (midpoints between)
+        q = h00 * Q[:, a] + h10 * h * V[:, a] + h01 * Q[:, b] + h11 * h * V[:, b]
+        rows.append(q - ca.DM(q_k))
+    return rows
+
+
+def _build(
+    robot: Robot, terms: list[Term], free_T: bool, N: int, accelerations: bool, via: tuple = ()
+) -> _Transcription:
     start = time.perf_counter()
     fns, arm = _point_functions(robot)
     n, M, h = robot.n, 2 * N - 1, 1.0 / (N - 1)
@@ -301,6 +319,7 @@ def _build(robot: Robot, terms: list[Term], free_T: bool, N: int, accelerations:
         V[:, -1] - T * qdT,
         # the quintic base's problem: the accelerations at both ends are given too
         *([A[:, 0] - T**2 * qdd0, A[:, -1] - T**2 * qddT] if accelerations else []),
+        *_through(Q, V, N, via),
     ]
     g = ca.vertcat(*equalities, *rows)
     x = ca.vertcat(*variables)
@@ -319,14 +338,14 @@ def _build(robot: Robot, terms: list[Term], free_T: bool, N: int, accelerations:
 
 
 def _transcription(
-    robot: Robot, terms: list[Term], free_T: bool, N: int, accelerations: bool
+    robot: Robot, terms: list[Term], free_T: bool, N: int, accelerations: bool, via: tuple = ()
 ) -> tuple[_Transcription, bool]:
     """The cached NLP for this structure, built if needed; and whether it was reused."""
-    key = (model_fingerprint(robot), free_T, N, accelerations, tuple(t.collocation_key() for t in terms))
+    key = (model_fingerprint(robot), free_T, N, accelerations, via, tuple(t.collocation_key() for t in terms))
     if key in _SOLVERS:
         _SOLVERS.move_to_end(key)
         return _SOLVERS[key], True
-    tr = _build(robot, terms, free_T, N, accelerations)
+    tr = _build(robot, terms, free_T, N, accelerations, via)
     _SOLVERS[key] = tr
     if len(_SOLVERS) > _CACHE_SIZE:
         _SOLVERS.popitem(last=False)
@@ -344,7 +363,8 @@ def _start_motion(spec: ProgramSpec, s: np.ndarray, T: float) -> np.ndarray:
     base = spec.base
     if base == "half-cosine" and (np.any(b.qd0 != 0) or np.any(b.qdT != 0)):
         base = "cubic"
-    q, qd, qdd = Expansion(b, base, spec.terms, 0).evaluate(np.zeros((b.n, 0)), T, s * T)
+    start = ViaExpansion(b, base, spec.terms, 0, spec.via) if spec.via else Expansion(b, base, spec.terms, 0)
+    q, qd, qdd = start.evaluate(np.zeros((b.n, 0)), T, s * T)
     return np.stack([q, qd * T, qdd * T**2])
 
 
@@ -441,7 +461,7 @@ def collocate(
         raise InputError(f"T_max = {spec.T_max} s must exceed T_min = {spec.T_min} s")
 
     terms = program_terms(spec)
-    tr, reused = _transcription(robot, terms, spec.free_T, nodes, spec.base == "quintic")
+    tr, reused = _transcription(robot, terms, spec.free_T, nodes, spec.base == "quintic", spec.via)
     n, M = robot.n, tr.points
     s = np.linspace(0.0, 1.0, M)
     T_guess = T0 if spec.free_T else spec.T

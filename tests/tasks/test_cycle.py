@@ -15,7 +15,7 @@ import pytest
 from conftest import ROOT, TASKS
 
 from pipeline.errors import InputError
-from pipeline.solvers import driver
+from pipeline.solvers import collocation, driver
 from pipeline.tasks.cycle import prepare_cycle, read_cycle
 from pipeline.tasks.experiment import prepare
 
@@ -203,13 +203,14 @@ def test_a_least_time_cycle_stopping_at_each_station_is_its_legs_ruckig_duration
     passes.write_text(THROUGH.format(stop="stop = false"))
     cycle, results = _solve_cycle(stops)
     q = [np.radians(s.q) for s in cycle.stations]
-    ruckig = sum(_ruckig_duration(a, b, np.pi, 8.0) for a, b in itertools.pairwise(q))
+    ruckig_sum = sum(_ruckig_duration(a, b, np.pi, 8.0) for a, b in itertools.pairwise(q))
     stopping = sum(r.T for r in results)
     # never below (the limits hold on the continuous motion, to their tolerance of 5e-5), within 0.5 %
-    assert ruckig * (1 - 5e-5) <= stopping <= 1.005 * ruckig, (stopping, ruckig)
+    assert ruckig_sum * (1 - 5e-5) <= stopping <= 1.005 * ruckig_sum, (stopping, ruckig_sum)
     through, (one,) = _solve_cycle(passes)
     assert len(through.legs) == 1 and through.legs[0].spans == (1, 2)
-    assert 0.99 * ruckig > one.T  # measured 1.5205 s against 1.5607 s
+    passing = one.T
+    assert passing < 0.99 * ruckig_sum  # measured 1.5205 s against 1.5607 s
     # it passes station 2 at its share of the time, moving, and keeps the limits between nodes
     ((fraction, _),) = through.legs[0].experiment.task.via
     z = one.states(np.array([fraction * one.T]))
@@ -237,10 +238,14 @@ base = "cubic"
     passes, stops = tmp_path / "passes.toml", tmp_path / "stops.toml"
     passes.write_text(text)
     stops.write_text(text.replace("stop = false", ""))
-    _, (one,) = _solve_cycle(passes)
+    through, (one,) = _solve_cycle(passes)
     _, legs = _solve_cycle(stops)
     stopping = sum(r.objective_value for r in legs)
-    assert pytest.approx(1.0) == one.T and one.objective_value < 0.97 * stopping, (one.objective_value, stopping)
+    assert abs(one.T - 1.0) < 1e-12 and one.objective_value < 0.97 * stopping, (one.objective_value, stopping)
+    # collocation of the same motion through the station (an equality on its interval's cubic)
+    exp = through.legs[0].experiment
+    col = collocation.collocate(exp.spec, exp.robot, 200)
+    assert col.converged and abs(col.objective_value - one.objective_value) < 2e-5 * one.objective_value
 
 
 @pytest.mark.parametrize(
