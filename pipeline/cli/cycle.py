@@ -23,6 +23,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("task", help="task file (TOML) with [[stations]]")
     p.add_argument("--out", metavar="FILE", help="write the cycle's trajectory (.csv, .npz or .json)")
     p.add_argument("--rate", type=common.finite_float, metavar="HZ", help="samples per second of --out (default 1000)")
+    p.add_argument(
+        "--collocate",
+        type=int,
+        metavar="N",
+        help="also solve each motion by collocation on N mesh points, started from the Ritz motion, and report both",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.set_defaults(func=run)
 
@@ -39,14 +45,18 @@ def run(args: argparse.Namespace) -> int:
     rate = DEFAULT_RATE if args.rate is None else args.rate
     if not rate > 0:
         raise InputError(f"--rate: must be > 0, got {rate}")
+    if args.collocate is not None and args.collocate < 2:
+        raise InputError(f"--collocate: needs at least 2 mesh points, got {args.collocate}")
     cycle = prepare_cycle(Path(args.task))
-    results, legs = [], []
+    results, legs, legs_col = [], [], []
     for leg in cycle.legs:
         common.say(f"cycle: {leg.name}, motion {len(results) + 1} of {len(cycle.legs)} (T = {leg.T:g} s)")
         r, _ = bindings.solve_experiment(leg.experiment, log=common.say)
         if r is None:
             raise InputError(f"[[legs]] {leg.index}: no start of its multi-start converged")
         results.append(r)
+        if args.collocate is not None:
+            legs_col.append(_collocated(leg, r, args.collocate))
         legs.append(
             {"leg": leg.index, "legs": list(leg.spans), "passed": leg.passed(r.T), **result_record(leg.experiment, r)}
         )
@@ -62,6 +72,10 @@ def run(args: argparse.Namespace) -> int:
         "converged": not failed,
         "legs": legs,
     }
+    if legs_col:
+        for leg_record, col in zip(legs, legs_col, strict=True):
+            leg_record["collocation"] = col
+        record["collocation_objective_value"] = sum(c["objective_value"] for c in legs_col)
     if out is not None:
         samples, bounds = cycle_samples(cycle, results, rate)
         record["files"] = [str(write_samples(out, samples, None, {"cycle": record["task"], "legs": bounds}))]
@@ -83,6 +97,12 @@ def run(args: argparse.Namespace) -> int:
                 f" ({r.spec.n_terms} terms){load}"
             )
         print(f"objective {record['objective']}: {total:.6f} (the legs' sum)")
+        if legs_col:
+            worst = max(abs(c["relative_difference"]) for c in legs_col)
+            print(
+                f"collocation {record['collocation_objective_value']:.6f} on {args.collocate} points "
+                f"(largest relative difference of a motion: {worst:.2e})"
+            )
         print(f"time      {cycle_time:.5f} s (the legs' {sum(r.T for r in results):.5f} s and dwells)")
         for f in record.get("files", []):
             print(f"wrote     {f}")
@@ -91,6 +111,22 @@ def run(args: argparse.Namespace) -> int:
         print(f"error: {leg.name} did not converge: {r.status.value}; {r.message}".rstrip("; "), file=sys.stderr)
         return common.EXIT_NOT_CONVERGED
     return common.EXIT_OK
+
+
+def _collocated(leg, r, nodes: int) -> dict:
+    """One motion of the cycle by collocation, started from its Ritz motion (one local optimum)."""
+    from pipeline.solvers import collocation
+
+    exp = leg.experiment
+    col = collocation.collocate(exp.spec, exp.robot, nodes, initial=collocation.guess_from_program(r))
+    return {
+        "nodes": nodes,
+        "objective_value": col.objective_value,
+        "T": col.T,
+        "status": col.status.value,
+        "relative_difference": (r.objective_value - col.objective_value) / abs(col.objective_value),
+        "solve_seconds": col.solve_seconds,
+    }
 
 
 def cycle_samples(cycle, results: list, rate: float):

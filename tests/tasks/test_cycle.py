@@ -220,9 +220,7 @@ def test_a_least_time_cycle_stopping_at_each_station_is_its_legs_ruckig_duration
     assert speeds.max() <= np.pi * (1 + 1e-4)
 
 
-def test_passing_a_station_costs_less_effort_than_stopping_there(tmp_path):
-    # each at its optimum (automatic terms): the motion through has one expansion for both legs
-    text = f"""name = "2R through a station"
+THROUGH_2R = f"""name = "2R through a station"
 model = "{ARM}"
 [[stations]]
 q = [70.0, 210.0]
@@ -235,6 +233,11 @@ q = [100.0, 250.0]
 T = 0.5
 base = "cubic"
 """
+
+
+def test_passing_a_station_costs_less_effort_than_stopping_there(tmp_path):
+    # each at its optimum (automatic terms): the motion through has one expansion for both legs
+    text = THROUGH_2R
     passes, stops = tmp_path / "passes.toml", tmp_path / "stops.toml"
     passes.write_text(text)
     stops.write_text(text.replace("stop = false", ""))
@@ -263,3 +266,19 @@ def test_a_station_that_cannot_be_passed_is_one_line(tmp_path, change, said):
     with pytest.raises(InputError, match=said) as err:
         read_cycle(task)
     assert "\n" not in str(err.value)
+
+
+def test_cycle_collocates_each_motion_on_request(tmp_path):
+    task = tmp_path / "through.toml"
+    task.write_text(THROUGH_2R + "n_terms = 32\n")  # 8.4e-4 from collocation (16 terms: 1.0e-2)
+    proc = _run("cycle", str(task), "--collocate", "100", "--json")
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    (motion,) = out["legs"]
+    assert motion["legs"] == [1, 2] and [p["station"] for p in motion["passed"]] == [2]
+    col = motion["collocation"]
+    assert col["nodes"] == 100 and col["status"] == "converged"
+    assert col["relative_difference"] == pytest.approx(
+        (motion["objective_value"] - col["objective_value"]) / col["objective_value"]
+    )
+    assert abs(col["relative_difference"]) < 1e-3 and out["collocation_objective_value"] == col["objective_value"]
