@@ -29,6 +29,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="N",
         help="also solve each motion by collocation on N mesh points, started from the Ritz motion, and report both",
     )
+    p.add_argument(
+        "--simulate",
+        action="store_true",
+        help="also replay each motion in MuJoCo (the task's [simulation]; contacts on where it has obstacles)",
+    )
+    p.add_argument("--record", metavar="DIR", help="replay each motion and write its .mcap, .rrd and figures into DIR")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.set_defaults(func=run)
 
@@ -47,8 +53,9 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--rate: must be > 0, got {rate}")
     if args.collocate is not None and args.collocate < 2:
         raise InputError(f"--collocate: needs at least 2 mesh points, got {args.collocate}")
+    record_dir = common.check_out_dir("--record", args.record)
     cycle = prepare_cycle(Path(args.task))
-    results, legs, legs_col = [], [], []
+    results, legs, legs_col, replays = [], [], [], []
     for leg in cycle.legs:
         common.say(f"cycle: {leg.name}, motion {len(results) + 1} of {len(cycle.legs)} (T = {leg.T:g} s)")
         r, _ = bindings.solve_experiment(leg.experiment, log=common.say)
@@ -60,7 +67,11 @@ def run(args: argparse.Namespace) -> int:
         legs.append(
             {"leg": leg.index, "legs": list(leg.spans), "passed": leg.passed(r.T), **result_record(leg.experiment, r)}
         )
+        if args.simulate or record_dir is not None:
+            replays.append(_replayed(cycle, leg, r, record_dir))
+            legs[-1]["simulation"] = replays[-1][0]
     failed = [(leg, r) for leg, r in zip(cycle.legs, results, strict=True) if not r.converged]
+    beyond = [(leg, said) for leg, (_, said) in zip(cycle.legs, replays, strict=False) if said]
     total = sum(r.objective_value for r in results)
     cycle_time = sum(r.T for r in results) + cycle.dwell
     record = {
@@ -72,6 +83,9 @@ def run(args: argparse.Namespace) -> int:
         "converged": not failed,
         "legs": legs,
     }
+    if replays:
+        record["within_tolerance"] = not beyond
+        record["files"] = [f for rec, _ in replays for f in rec.get("files", [])]
     if legs_col:
         for leg_record, col in zip(legs, legs_col, strict=True):
             leg_record["collocation"] = col
@@ -106,11 +120,36 @@ def run(args: argparse.Namespace) -> int:
         print(f"time      {cycle_time:.5f} s (the legs' {sum(r.T for r in results):.5f} s and dwells)")
         for f in record.get("files", []):
             print(f"wrote     {f}")
+    if beyond:
+        leg, said = beyond[0]
+        print(f"error: {leg.name}: {said}", file=sys.stderr)
     if failed:
         leg, r = failed[0]
         print(f"error: {leg.name} did not converge: {r.status.value}; {r.message}".rstrip("; "), file=sys.stderr)
         return common.EXIT_NOT_CONVERGED
-    return common.EXIT_OK
+    return common.EXIT_NOT_CONVERGED if beyond else common.EXIT_OK
+
+
+def _replayed(cycle, leg, r, record_dir) -> tuple[dict, str]:
+    """One motion replayed in MuJoCo and judged (and, with ``record_dir``, its recordings and
+    figures written there as ``STEM_motionK``): its record, and the verdict's line if it failed."""
+    from pipeline.sim import judging
+    from pipeline.tasks import bindings
+
+    exp = leg.experiment
+    sim = bindings.simulate_experiment(exp, r, progress=common.say)
+    verdict = judging.judge(sim, exp.task.simulation.tolerance, "[simulation] tolerance")
+    out = {**sim.to_dict(), **verdict.to_dict()}
+    if record_dir is not None:
+        from pipeline.io.outputs import SAMPLES, write_experiment_files
+        from pipeline.trajectory import from_program
+
+        stem = f"{cycle.task.path.stem}_motion{leg.index}"
+        plan = from_program("optimal", exp.robot, r, SAMPLES)
+        meta = {"task": str(cycle.task.path), "motion": leg.name, "legs": list(leg.spans), "simulation": out}
+        written = write_experiment_files(record_dir, stem, exp.robot, [plan, sim.to_trajectory(exp.robot)], meta)
+        out["files"] = [str(p) for p in written]
+    return out, "" if verdict.within else verdict.message()
 
 
 def _collocated(leg, r, nodes: int) -> dict:

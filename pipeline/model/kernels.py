@@ -45,6 +45,7 @@ if hasattr(ca.GlobalOptions, "setNumpyMode"):
 TorqueFn = Callable[[list, list, list], object]  # (q, qd, qdd) as lists of scalars -> n torques
 
 LOOPS_SOURCE = Path(__file__).with_name("kernels.c")  # the sample loops (package data)
+KEY_SOURCE = Path(__file__).with_name("library_key.c")  # the cache key of a library of generated code
 FUNCTION_NAMES = ("ptau", "pjac", "pcurv")
 # the define prefix of each function's work sizes in kernels.c
 _SIZE_DEFINES = {"ptau": "TAU", "pjac": "JAC", "pcurv": "CURV"}
@@ -53,6 +54,37 @@ _SIZE_DEFINES = {"ptau": "TAU", "pjac": "JAC", "pcurv": "CURV"}
 _CODEGEN = {"with_header": False, "casadi_real": "double", "casadi_int": "long long int"}
 
 _FALLBACK = "they run in CasADi's virtual machine, several times slower"
+
+
+def generated_code(functions: list[ca.Function], name: str) -> str:
+    """CasADi's C code of ``functions``, as one file ``name``."""
+    with tempfile.TemporaryDirectory() as d:
+        cg = ca.CodeGenerator(name, _CODEGEN)
+        for f in functions:
+            cg.add(f)
+        cg.generate(d + os.sep)
+        return Path(d, name).read_text()
+
+
+def compiled_functions(functions: list[ca.Function], name: str, what: str) -> list[ca.Function]:
+    """``functions`` compiled to C (one cached library, through :mod:`pipeline.util.native`) and
+    loaded back as CasADi functions of the same names, for numeric calls: ten times the speed of
+    CasADi's virtual machine on large SX graphs. Without a compiler (or where the build fails)
+    the functions themselves, after one warning. The loaded ones have no derivatives of their own:
+    symbolic work (collocation) keeps the originals."""
+    if native.require_compiler(_FALLBACK) is None:
+        return functions
+    recipe = native.Recipe.of(
+        name, sources=[KEY_SOURCE], generated={f"{name}.c": generated_code(functions, f"{name}.c")}
+    )
+    path = native.build(recipe, what, _FALLBACK)
+    if path is None:
+        return functions
+    try:
+        return [ca.external(f.name(), str(path)) for f in functions]
+    except RuntimeError as exc:
+        native.warn_once(f"loading {what} {path} failed ({exc}): {_FALLBACK}")
+        return functions
 
 
 class KernelError(RuntimeError):
@@ -99,12 +131,7 @@ class Kernels:
 
     def _generated_code(self) -> str:
         """CasADi's C code of the three functions (generated, not a literal: it is the model)."""
-        with tempfile.TemporaryDirectory() as d:
-            cg = ca.CodeGenerator("kernels.c", _CODEGEN)
-            for f in self._f:
-                cg.add(f)
-            cg.generate(d + os.sep)
-            return Path(d, "kernels.c").read_text()
+        return generated_code(self._f, "kernels.c")
 
     def recipe(self, name: str) -> native.Recipe:
         """What goes into the model's library: the generated functions and the sample loops,

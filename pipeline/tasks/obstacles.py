@@ -96,21 +96,22 @@ def clearance_term(task, robot) -> Clearance:
     from pipeline.model.obstacles import clearance_function, least_clearance
 
     cm = clearance_function(robot.model)
-    term = Clearance(cm.distance, task.clearance, cm.obstacles, cm.key)
     k = state_scale(robot)
-    for key in ("q0", "qT"):
-        q = (np.array(getattr(task, key)) * k)[:, None]
-        d = term.distances(q)[:, 0]
+    stations = [(task.where("boundary", key), getattr(task, key)) for key in ("q0", "qT")]
+    stations += [(f"{task.path}: the station passed at {f:.4g} of the motion", q) for f, q in task.via]
+    for where, station in stations:  # before the term compiles: bad input costs no work
+        q = (np.array(station, dtype=float) * k)[:, None]
+        d = np.array(cm.distance(q[:, 0])).ravel()
         p = int(np.argmin(d))
-        true = least_clearance(robot.model, q, np.zeros(1))
         if d[p] < task.clearance:
+            true = least_clearance(robot.model, q, np.zeros(1))
             inside = true is not None and true.distance < 0
             raise InputError(
-                f"{task.where('boundary', key)}: the station is {'inside' if inside else 'within the clearance of'} "
+                f"{where}: the station is {'inside' if inside else 'within the clearance of'} "
                 f"obstacle {cm.obstacles[p]!r} ({true.geom}: {true.distance:.4g} m by MuJoCo, "
                 f"{d[p]:.4g} m by the spheres that cover the arm; clearance {task.clearance:g} m)"
             )
-    return term
+    return Clearance(cm.distance, task.clearance, cm.obstacles, cm.key)
 
 
 def clearance_record(task, robot, states, T: float) -> dict:

@@ -9,6 +9,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from pipeline.model.kernels import compiled_functions
 from pipeline.problem.terms import (
     CollocationPart,
     CollocationValues,
@@ -34,15 +35,18 @@ class Clearance(Term):
     kernel = None
 
     def __init__(self, distance: ca.Function, clearance: float, obstacles: list[str], key: str):
-        self.distance = distance
+        self.symbolic = distance  # for collocation (the compiled ones have no derivatives)
         self.clearance = float(clearance)
         self.obstacles = obstacles  # the rows' obstacles, in order
         self.key = key  # what identifies the geometry (for collocation's cache)
         q = ca.SX.sym("q", distance.size1_in(0))
         m = ca.SX.sym("m", distance.size1_out(0))
         d = distance(q)
-        self._jacobian = ca.Function("clearance_jacobian", [q], [ca.jacobian(d, q)])
-        self._hessian = ca.Function("clearance_hessian", [q, m], [ca.hessian(ca.dot(m, d), q)[0]])
+        jacobian = ca.Function("clearance_jacobian", [q], [ca.densify(ca.jacobian(d, q))])
+        hessian = ca.Function("clearance_hessian", [q, m], [ca.densify(ca.hessian(ca.dot(m, d), q)[0])])
+        self.distance, self._jacobian, self._hessian = compiled_functions(
+            [distance, jacobian, hessian], f"clearance_{key[:16]}", "the compiled clearance"
+        )
 
     @property
     def P(self) -> int:
@@ -96,7 +100,7 @@ class Clearance(Term):
         return (self.name, self.key)
 
     def collocation(self, col) -> CollocationPart:
-        return CollocationPart(constraints=(ca.vec(self.distance.map(col.M)(col.Q)),))
+        return CollocationPart(constraints=(ca.vec(self.symbolic.map(col.M)(col.Q)),))
 
     def collocation_values(self, n: int, M: int, tau0: np.ndarray) -> CollocationValues:
         return CollocationValues(lbg=np.full(self.P * M, self.clearance), ubg=np.full(self.P * M, np.inf))
