@@ -212,3 +212,38 @@ def test_every_leg_of_a_cycle_keeps_the_clearance(tmp_path):
         assert r.converged
         record = clearance_record(leg.experiment.task, leg.experiment.robot, r.states, r.T)
         assert record["kept"] and record["least"]["obstacle"] == "ball", record
+
+
+def test_a_cycle_replays_and_records_each_motion_with_its_payload_and_the_obstacle(tmp_path):
+    import json
+    import shutil
+    import subprocess
+    import sys
+
+    stations = "[[stations]]\nq = [-45.0, -30.0, 60.0, -45.0, -40.0, -45.0]\n"
+    stations += "[[stations]]\nq = [45.0, 50.0, -30.0, 45.0, 50.0, 45.0]\n" + stations
+    stations += "[[legs]]\nT = 1.0\npayload = { mass = 0.5 }\n[[legs]]\nT = 1.0\n"
+    text = SIX.format(model=DATA / "arm6r.xml", terms=8, obstacles=BALL)
+    task = _task(tmp_path, text.replace(text[text.index("[boundary]") : text.index("[program]")], stations))
+    out = tmp_path / "rec"
+    proc = subprocess.run(
+        [sys.executable, "-m", "pipeline", "cycle", str(task), "--record", str(out), "--json"],
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 0, proc.stderr
+    record = json.loads(proc.stdout)
+    assert record["within_tolerance"] and len(record["legs"]) == 2
+    for leg in record["legs"]:
+        assert leg["simulation"]["contacts"] == {"on": True, "steps": 0, "first": None}
+        assert leg["clearance"]["kept"]
+    rrd = [out / "task_motion1.rrd", out / "task_motion2.rrd"]
+    assert set(map(str, rrd)) <= set(record["files"]), record["files"]
+    assert (out / "task_motion1.mcap").is_file()
+    # the obstacle in both, the payload's body only where it is carried
+    data = [p.read_bytes() for p in rrd]
+    assert all(b"/base/obstacle\\:ball" in d for d in data)  # its entity, the colon escaped
+    assert b"pipeline_payload" in data[0] and b"pipeline_payload" not in data[1]
+    rerun = shutil.which("rerun", path=str(Path(sys.executable).parent))
+    if rerun:
+        assert subprocess.run([rerun, "rrd", "verify", *map(str, rrd)], capture_output=True).returncode == 0
