@@ -367,7 +367,11 @@ def minimize(nlp: NLP, x0: Sequence[float] | np.ndarray, options: Options | None
         # dominates and the iterates leave the start's neighbourhood. Phase 1 ends at a margin
         # delta inside (a point on the boundary, g = 1e-12, would start the barrier where its
         # Newton steps are tiny).
-        delta = 1e-3 * (1e-12 + float(np.max(np.abs(ev.g))))
+        # ... and no deeper than the start's own violation: a start a hair outside (a warm start
+        # at nodes it was not solved on) then ends a hair inside, at once (with the margin of
+        # the largest |g| alone, phase 1 of such a start took hundreds of Newton steps)
+        scale = 1e-12 + float(np.max(np.abs(ev.g)))
+        delta = min(1e-3 * scale, max(float(-np.min(ev.g)), 1e-6 * scale))
         a0 = float(-np.min(ev.g)) + 2.0 * delta
         y = np.append(x, a0)
         r1 = 0.1 * a0 / ev.g.size
