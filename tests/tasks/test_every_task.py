@@ -26,7 +26,10 @@ from pipeline.tasks.bindings import simulate_experiment
 from pipeline.tasks.experiment import prepare
 from pipeline.trajectory import from_program
 
-TASK_FILES = sorted((ROOT / "tasks").glob("*.toml")) + sorted(DATA.glob("task_*.toml"))
+ALL_TASK_FILES = sorted((ROOT / "tasks").glob("*.toml")) + sorted(DATA.glob("task_*.toml"))
+# a work cycle is several motions (tests/tasks/test_cycle.py, and the gallery cycle's own test)
+CYCLE_FILES = [p for p in ALL_TASK_FILES if "[[stations]]" in p.read_text()]
+TASK_FILES = [p for p in ALL_TASK_FILES if p not in CYCLE_FILES]
 MODEL_FILES = sorted(p for p in [*MODELS.glob("*.xml"), *DATA.glob("*.xml")] if not p.name.startswith("scene_"))
 # Stated bounds of a replay at the default step h: the feedforward torques are the task's dynamics
 # of the plan, so they equal MuJoCo's to round-off relative to the torques' size; computed-torque
@@ -50,6 +53,14 @@ def _solved(path: Path):
 def _replayed(path: Path, controller: str):
     exp, r = _solved(path)
     return simulate_experiment(exp, r, controller)
+
+
+@pytest.mark.parametrize("path", CYCLE_FILES, ids=lambda p: p.name)
+def test_a_cycle_loads_with_every_motion(path):
+    from pipeline.tasks.cycle import prepare_cycle
+
+    cycle = prepare_cycle(path)
+    assert cycle.legs and all(leg.experiment.spec.boundary.n == leg.experiment.robot.n for leg in cycle.legs)
 
 
 @pytest.mark.parametrize("path", TASK_FILES, ids=lambda p: p.name)
