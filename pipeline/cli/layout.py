@@ -135,6 +135,8 @@ def run(args: argparse.Namespace) -> int:
     grid = make_grid(table, axes)
     overrides = _overrides(args)
     task = with_overrides(load_task(path), **overrides)
+    if task.obstacles:  # moved stations beside obstacles that stay: not a study anyone asked for
+        raise InputError(f"{path}: [[obstacles]]: a layout study does not take obstacles yet")
     out_dir = common.check_out_dir("--out", args.out) or DEFAULT_OUT / path.stem
     standard = not args.no_standard and (table.standard if table.standard is not None else True)
     study = Study(

@@ -247,3 +247,13 @@ def test_a_cycle_replays_and_records_each_motion_with_its_payload_and_the_obstac
     rerun = shutil.which("rerun", path=str(Path(sys.executable).parent))
     if rerun:
         assert subprocess.run([rerun, "rrd", "verify", *map(str, rrd)], capture_output=True).returncode == 0
+
+
+def test_a_layout_study_of_a_task_with_obstacles_is_refused_in_one_line(tmp_path):
+    import subprocess
+    import sys
+
+    task = _six(tmp_path, terms=4)
+    proc = subprocess.run([sys.executable, "-m", "pipeline", "layout", str(task)], capture_output=True, text=True)
+    assert proc.returncode == 2 and proc.stdout == ""
+    assert proc.stderr.strip() == f"error: {task}: [[obstacles]]: a layout study does not take obstacles yet"
