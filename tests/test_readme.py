@@ -97,7 +97,7 @@ def test_the_task_file_example_loads_and_binds_to_its_model(tmp_path):
 def test_every_task_file_key_is_in_the_example():
     from pipeline.layout.study import LAYOUT_SCHEMA
     from pipeline.problem.actuators import FIELDS
-    from pipeline.tasks.obstacles import CLEARANCE_KEYS, OBSTACLE_KEYS
+    from pipeline.tasks.obstacles import CARTESIAN_KEYS, CLEARANCE_KEYS, OBSTACLE_KEYS
     from pipeline.tasks.schema import FREE_TABLES, LIMIT_KINDS, SCHEMA
 
     text = _task_example() + "\n" + _cycle_example() + "\n" + _section_example("Obstacles")
@@ -121,6 +121,7 @@ def test_every_task_file_key_is_in_the_example():
     assert set(LIMIT_KINDS) | {"enforce"} <= keys["limits"]
     assert set(LAYOUT_SCHEMA) <= keys["layout"]
     assert set(OBSTACLE_KEYS) <= keys["obstacles"] and set(CLEARANCE_KEYS) <= keys["clearance"]
+    assert {k for kind in CARTESIAN_KEYS.values() for k in kind} <= keys["cartesian"]
     actuators = "\n".join(tables["actuators"])
     missing = [f for f in FIELDS if not re.search(rf"\b{f}\b", actuators)]
     assert not missing, f"[actuators] fields missing from the README: {missing}"

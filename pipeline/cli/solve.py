@@ -48,6 +48,12 @@ def _clearance(exp, result) -> dict:
     return clearance_record(exp.task, exp.robot, result.states, result.T)
 
 
+def _cartesian(exp, result) -> dict:
+    from pipeline.tasks.obstacles import cartesian_record
+
+    return cartesian_record(exp, result.states, result.T)
+
+
 def result_record(exp, result) -> dict:
     """What ``solve --json`` prints about a result (and ``simulate --result`` reads back)."""
     from pipeline.tasks.results import model_digest
@@ -66,6 +72,7 @@ def result_record(exp, result) -> dict:
         **result.to_dict(),
         "limits": limits,
         **({"clearance": _clearance(exp, result)} if exp.task.obstacles else {}),
+        **({"cartesian": _cartesian(exp, result)} if exp.task.cartesian else {}),
         **({"unlimited": list(common.unlimited_joints(exp))} if exp.spec.objective == "time" else {}),
     }
 

@@ -186,7 +186,7 @@ def arm_spheres(m: mujoco.MjModel) -> Spheres:
     return Spheres(np.array(bodies, dtype=int), np.array(centres).reshape(-1, 3), np.array(radii), np.array(geoms))
 
 
-def _body_poses(m: mujoco.MjModel, q: ca.SX) -> dict[int, tuple]:
+def body_poses(m: mujoco.MjModel, q: ca.SX) -> dict[int, tuple]:
     """Every body's world pose ``(R, p)`` as CasADi expressions of the joint positions (the
     conventions of :mod:`pipeline.model.rnea`: displacements from ``qpos0``, hinges about their
     anchors)."""
@@ -255,7 +255,7 @@ def clearance_function(m: mujoco.MjModel) -> ClearanceModel:
         raise InputError("obstacles: the model has no geoms on its moving bodies to keep clear")
     data = mujoco.MjData(m)
     mujoco.mj_kinematics(m, data)
-    poses = _body_poses(m, q)
+    poses = body_poses(m, q)
     centres = [poses[b][1] + poses[b][0] @ ca.DM(c) for b, c in zip(spheres.body, spheres.center, strict=True)]
     rows = []
     for g in obstacles.values():

@@ -113,7 +113,25 @@ def plan_standard(
     motion = plan(exp.robot, b.q0, b.qT, T, law or s.law, str(exp.task.path), bias, kinematics)
     if exp.task.obstacles:
         _check_clear(exp, motion)
+    if exp.task.cartesian:
+        _check_cartesian(exp, motion)
     return motion
+
+
+def _check_cartesian(exp: Experiment, motion: StandardMotion) -> None:
+    """Refuse a standard motion that breaks a Cartesian bound of the task (the bound's own rows
+    at :data:`~pipeline.model.obstacles.CHECK_RATE`): it goes straight, and cannot keep it."""
+    from pipeline.motion.line import StandardMotionError
+    from pipeline.tasks.obstacles import cartesian_record
+
+    record = cartesian_record(exp, motion.states, motion.T)
+    broken = [(k, b) for k, b in enumerate(record["bounds"], 1) if b["least_margin"] < 0]
+    if broken:
+        k, b = broken[0]
+        raise StandardMotionError(
+            f"{exp.task.path}: standard motion: its straight line breaks [[cartesian]] {k} "
+            f"({exp.task.cartesian[k - 1].describe()}) by {-b['least_margin']:.3g} at t = {b['t']:.3g} s"
+        )
 
 
 def _check_clear(exp: Experiment, motion: StandardMotion) -> None:

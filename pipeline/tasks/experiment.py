@@ -20,7 +20,7 @@ from pipeline.problem.actuators import drives, reflected_armature
 from pipeline.problem.limits import Limits, apply_overrides, model_limits
 from pipeline.problem.spec import ProgramSpec
 from pipeline.ritz.expansion import Boundary
-from pipeline.tasks.obstacles import clearance_term
+from pipeline.tasks.obstacles import cartesian_term, clearance_term
 from pipeline.tasks.schema import Task, load_task
 
 
@@ -159,4 +159,6 @@ def prepare(task: Task | str | Path, robot: Robot | None = None) -> Experiment:
         spec = replace(spec, via=via)
     if task.obstacles:  # the arm kept clear of them (its stations checked first)
         spec = replace(spec, constraints=(*spec.constraints, clearance_term(task, robot)))
+    if task.cartesian:  # the end effector's Cartesian bounds (its stations checked first)
+        spec = replace(spec, constraints=(*spec.constraints, cartesian_term(task, robot)))
     return Experiment(task=task, robot=robot, dynamics=dyn, spec=spec, limits=limits)

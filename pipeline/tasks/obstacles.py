@@ -16,7 +16,7 @@ import numpy as np
 from pipeline.errors import InputError, quote
 from pipeline.model.obstacles import SHAPES, Obstacle
 from pipeline.model.robot import state_scale
-from pipeline.problem.terms.clearance import Clearance
+from pipeline.problem.terms.clearance import CartesianBounds, Clearance
 
 DEFAULT_CLEARANCE = 0.01  # m
 # m: a result keeps its clearance by MuJoCo's check to this (the exchange keeps the program's
@@ -32,6 +32,13 @@ def _numbers(where: str, value: Any, count: int, what: str) -> tuple[float, ...]
     if not ok:
         raise InputError(f"{where}: expected {count} finite numbers ({what}), got {quote(value)}")
     return tuple(float(v) for v in value)
+
+
+def cell_from(path: Path, raw: dict) -> dict:
+    """The task's cell, as :class:`~pipeline.tasks.schema.Task` fields: ``obstacles``,
+    ``clearance`` and ``cartesian`` (checked)."""
+    obstacles, clearance = obstacles_from(path, raw)
+    return {"obstacles": obstacles, "clearance": clearance, "cartesian": cartesian_from(path, raw)}
 
 
 def obstacles_from(path: Path, raw: dict) -> tuple[tuple[Obstacle, ...], float]:
@@ -129,3 +136,113 @@ def clearance_record(task, robot, states, T: float) -> dict:
         "kept": closest is not None and closest.distance >= task.clearance - CLEARANCE_CHECK_ATOL,
         "checked_at_hz": CHECK_RATE,
     }
+
+
+CARTESIAN_KEYS = {
+    "above": ("kind", "normal", "point"),
+    "box": ("kind", "lower", "upper"),
+    "cone": ("kind", "axis", "direction", "angle"),
+}
+
+
+def _vector(where: str, value: Any, what: str, open_ends: bool = False) -> tuple[float, ...]:
+    """Three numbers (``open_ends``: -inf / inf allowed, a box's open sides)."""
+    ok = isinstance(value, list) and len(value) == 3
+    ok = ok and all(isinstance(v, int | float) and not isinstance(v, bool) and not math.isnan(v) for v in value)
+    if not ok or (not open_ends and not all(math.isfinite(v) for v in value)):
+        raise InputError(
+            f"{where}: expected 3 {'numbers' if open_ends else 'finite numbers'} ({what}), got {quote(value)}"
+        )
+    return tuple(float(v) for v in value)
+
+
+def cartesian_from(path: Path, raw: dict) -> tuple:
+    """The end effector's Cartesian bounds, ``[[cartesian]]`` (checked; the stations are checked
+    against them when the model loads).
+
+    Raises:
+        InputError: one line naming the bound and the key.
+    """
+    from pipeline.model.cartesian import CartesianBound
+
+    table = raw.get("cartesian", [])
+    if not isinstance(table, list) or not all(isinstance(t, dict) for t in table):
+        raise InputError(f"{path}: [[cartesian]] must be an array of tables (one per bound)")
+    out = []
+    for k, b in enumerate(table, 1):
+        where = f"{path}: [[cartesian]] {k}"
+        kind = b.get("kind")
+        if kind not in CARTESIAN_KEYS:
+            raise InputError(f"{where}: kind: expected one of {', '.join(CARTESIAN_KEYS)}, got {quote(kind)}")
+        keys = CARTESIAN_KEYS[kind]
+        unknown = [key for key in b if key not in keys]
+        if unknown:
+            raise InputError(
+                f"{where}: {quote(unknown[0])}: unknown key for kind {kind!r} (expected {', '.join(keys)})"
+            )
+        missing = [key for key in keys if key not in b]
+        if missing:
+            raise InputError(f"{where}: {missing[0]}: missing key")
+        if kind == "above":
+            normal = _vector(f"{where}: normal", b["normal"], "the plane's normal")
+            if not np.linalg.norm(normal) > 1e-12:
+                raise InputError(f"{where}: normal: cannot be zero")
+            out.append(CartesianBound(kind, normal=normal, point=_vector(f"{where}: point", b["point"], "m")))
+        elif kind == "box":
+            lo = _vector(f"{where}: lower", b["lower"], "m; -inf for an open side", open_ends=True)
+            hi = _vector(f"{where}: upper", b["upper"], "m; inf for an open side", open_ends=True)
+            if not all(a < c for a, c in zip(lo, hi, strict=True)):
+                raise InputError(f"{where}: lower must be below upper on every axis, got {list(lo)} and {list(hi)}")
+            out.append(CartesianBound(kind, lower=lo, upper=hi))
+        else:
+            axis = _vector(f"{where}: axis", b["axis"], "the tool axis in the end effector's frame")
+            direction = _vector(f"{where}: direction", b["direction"], "world")
+            if not (np.linalg.norm(axis) > 1e-12 and np.linalg.norm(direction) > 1e-12):
+                raise InputError(f"{where}: axis and direction cannot be zero")
+            angle = b["angle"]
+            if isinstance(angle, bool) or not isinstance(angle, int | float) or not 0 < angle < 180:
+                raise InputError(f"{where}: angle: expected degrees in (0, 180), got {quote(angle)}")
+            out.append(CartesianBound(kind, axis=axis, direction=direction, angle=float(angle)))
+    return tuple(out)
+
+
+def cartesian_term(task, robot) -> CartesianBounds:
+    """The task's Cartesian bounds as a program term, its stations checked first.
+
+    Raises:
+        InputError: the model has no end effector, or a station breaks a bound.
+    """
+    from pipeline.model.cartesian import cartesian_function
+
+    ee = robot.require_end_effector("[[cartesian]]")
+    fn, labels, owners, key = cartesian_function(robot.model, ee, task.cartesian)
+    k = state_scale(robot)
+    stations = [(task.where("boundary", key), getattr(task, key)) for key in ("q0", "qT")]
+    stations += [(f"{task.path}: the station passed at {f:.4g} of the motion", q) for f, q in task.via]
+    for where, station in stations:
+        rows = np.array(fn(np.array(station, dtype=float) * k)).ravel()
+        j = int(np.argmin(rows))
+        if rows[j] < 0:
+            bound = task.cartesian[owners[j]]
+            raise InputError(
+                f"{where}: the station breaks [[cartesian]] {owners[j] + 1}: {bound.describe()} (by {-rows[j]:.4g})"
+            )
+    return CartesianBounds(fn, labels, key)
+
+
+def cartesian_record(exp, states, T: float) -> dict:
+    """What a result says of its Cartesian bounds: each bound, and its least margin on the
+    continuous motion (``states(t)`` at :data:`~pipeline.model.obstacles.CHECK_RATE`) and when:
+    ``kept`` where no margin is below 0 by more than the exchange's tolerance."""
+    from pipeline.model.obstacles import CHECK_RATE
+
+    term = next(t for t in exp.spec.constraints if isinstance(t, CartesianBounds))
+    t = np.linspace(0.0, T, max(2, int(np.ceil(T * CHECK_RATE)) + 1))
+    rows = term.distances(np.asarray(states(t))[0])
+    out = []
+    for k, bound in enumerate(exp.task.cartesian):
+        mine = [j for j, label in enumerate(term.labels) if label.startswith(f"cartesian {k + 1}:")]
+        j, i = np.unravel_index(int(np.argmin(rows[mine])), rows[mine].shape)
+        out.append({**bound.to_dict(), "least_margin": float(rows[mine][j, i]), "t": float(t[i])})
+    kept = all(b["least_margin"] >= -2 * term.atol for b in out)
+    return {"bounds": out, "kept": kept, "checked_at_hz": CHECK_RATE}

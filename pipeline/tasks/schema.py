@@ -23,7 +23,7 @@ from pipeline.problem.actuators import check_table
 from pipeline.problem.objectives import OBJECTIVES
 from pipeline.problem.spec import AUTO_TERMS_SECONDS, DEFAULT_BASE, DEFAULT_TERMS, HESSIANS, QUADRATURES, T_LIMIT
 from pipeline.ritz.expansion import BASES, FAMILIES, RECOMMENDED_FAMILY, family_of
-from pipeline.tasks.obstacles import obstacles_from
+from pipeline.tasks.obstacles import cell_from
 from pipeline.util import budget
 from pipeline.util.packages import resolve_model_reference
 
@@ -105,6 +105,7 @@ class Task:
     cycle: bool = False  # the file lists [[stations]]: `cycle` runs it (this task: its first leg)
     obstacles: tuple = ()  # pipeline.model.obstacles.Obstacle, kept clear of by `clearance` (m)
     clearance: float = 0.0
+    cartesian: tuple = ()  # pipeline.model.cartesian.CartesianBound on the end effector
     via: tuple = ()  # (fraction of T, q in task units): a cycle's stations passed without stopping
 
     def where(self, table: str | None, key: str) -> str:
@@ -113,7 +114,7 @@ class Task:
 
 
 # checked by the model, layout, cycle, obstacles
-FREE_TABLES = ("frozen", "limits", "actuators", "layout", "stations", "legs", "obstacles", "clearance")
+FREE_TABLES = ("frozen", "limits", "actuators", "layout", "stations", "legs", "obstacles", "clearance", "cartesian")
 LIMIT_KINDS = ("position", "velocity", "acceleration", "torque", "jerk")
 LIMIT_UNITS = "degrees, deg/s, deg/s^2, deg/s^3 for hinges; m, m/s, m/s^2, m/s^3 for slides; N m or N for torques"
 
@@ -350,7 +351,7 @@ def load_task(path: str | Path) -> Task:
             raise InputError(f"{path}: [program] free_T: objective time minimises T, which free_T = false fixes")
         prog["free_T"] = True
     settings = ProgramSettings(**{k: v for k, v in prog.items()})
-    obstacles, clearance = obstacles_from(path, raw)
+    cell = cell_from(path, raw)  # [[obstacles]], [clearance], [[cartesian]]
     task = Task(
         path=path,
         name=top.get("name", path.stem),
@@ -375,8 +376,7 @@ def load_task(path: str | Path) -> Task:
         standard=StandardSettings(**values["standard"]),
         payload=payload,
         cycle="stations" in raw,
-        obstacles=obstacles,
-        clearance=clearance,
+        **cell,
     )
     validate_program(task)
     return task

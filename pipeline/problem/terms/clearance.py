@@ -24,33 +24,41 @@ from pipeline.problem.terms import (
 # m: a clearance counts as kept between nodes to this distance (the exchange adds a node where
 # the continuous motion comes closer than c minus this)
 CLEARANCE_EXCHANGE_ATOL = 1e-5
+# a Cartesian bound counts as kept between nodes to this (metres from a plane or a box's face; the
+# cosine of a cone's angle)
+CARTESIAN_EXCHANGE_ATOL = 1e-5
 
 
-class Clearance(Term):
-    """Every row of ``distance(q) - clearance`` kept positive (see the module docstring)."""
+class PositionRows(Term):
+    """Rows ``f(q) - lower > 0`` of a CasADi function ``f`` of the joint positions, at the
+    constraint nodes and re-checked on the continuous motion (an excess in units of ``atol``);
+    ``labels`` name the rows, ``key`` what identifies ``f`` (a cache key). The clearance and the
+    end effector's Cartesian bounds are such rows."""
 
-    name = "clearance"
+    name = "position rows"
     constrained = True
-    free_start = True
+    free_start = True  # the base motion may violate them far: start from the optimum without
     kernel = None
 
-    def __init__(self, distance: ca.Function, clearance: float, obstacles: list[str], key: str):
-        self.symbolic = distance  # for collocation (the compiled ones have no derivatives)
-        self.clearance = float(clearance)
-        self.obstacles = obstacles  # the rows' obstacles, in order
-        self.key = key  # what identifies the geometry (for collocation's cache)
-        q = ca.SX.sym("q", distance.size1_in(0))
-        m = ca.SX.sym("m", distance.size1_out(0))
-        d = distance(q)
-        jacobian = ca.Function("clearance_jacobian", [q], [ca.densify(ca.jacobian(d, q))])
-        hessian = ca.Function("clearance_hessian", [q, m], [ca.densify(ca.hessian(ca.dot(m, d), q)[0])])
+    def __init__(self, function: ca.Function, lower: np.ndarray, labels: list[str], key: str, atol: float):
+        self.symbolic = function  # for collocation (the compiled ones have no derivatives)
+        self.lower = np.asarray(lower, dtype=float).reshape(-1)
+        self.labels = labels
+        self.key = key
+        self.atol = atol
+        q = ca.SX.sym("q", function.size1_in(0))
+        m = ca.SX.sym("m", function.size1_out(0))
+        d = function(q)
+        stem = self.name.replace(" ", "_")
+        jacobian = ca.Function(f"{stem}_jacobian", [q], [ca.densify(ca.jacobian(d, q))])
+        hessian = ca.Function(f"{stem}_hessian", [q, m], [ca.densify(ca.hessian(ca.dot(m, d), q)[0])])
         self.distance, self._jacobian, self._hessian = compiled_functions(
-            [distance, jacobian, hessian], f"clearance_{key[:16]}", "the compiled clearance"
+            [function, jacobian, hessian], f"{stem}_{key[:16]}", f"the compiled {self.name}"
         )
 
     @property
     def P(self) -> int:
-        return len(self.obstacles)
+        return len(self.labels)
 
     def rows(self, grid: Grid) -> int:
         return self.P * grid.Nc
@@ -64,7 +72,7 @@ class Clearance(Term):
         q = motion.z[0][:, kc]
         Nc = len(kc)
         D = self.distances(q)  # (P, Nc), rows p * Nc + k
-        part = Part(g=(D - self.clearance).ravel())
+        part = Part(g=(D - self.lower[:, None]).ravel())
         if order < 1:
             return part
         n = q.shape[0]
@@ -91,10 +99,10 @@ class Clearance(Term):
         return part
 
     def excess(self, sample: Sample, T: float, e: np.ndarray) -> np.ndarray:
-        return (self.clearance - self.distances(sample.z[0])) / CLEARANCE_EXCHANGE_ATOL
+        return (self.lower[:, None] - self.distances(sample.z[0])) / self.atol
 
     def report(self, excess_max: float) -> dict:
-        return {"clearance_excess_m": excess_max * CLEARANCE_EXCHANGE_ATOL}
+        return {f"{self.name.replace(' ', '_')}_excess": excess_max * self.atol}
 
     def collocation_key(self) -> tuple:
         return (self.name, self.key)
@@ -103,7 +111,28 @@ class Clearance(Term):
         return CollocationPart(constraints=(ca.vec(self.symbolic.map(col.M)(col.Q)),))
 
     def collocation_values(self, n: int, M: int, tau0: np.ndarray) -> CollocationValues:
-        return CollocationValues(lbg=np.full(self.P * M, self.clearance), ubg=np.full(self.P * M, np.inf))
+        # CasADi's map stacks each point's rows: point-major, as vec of (P, M)
+        return CollocationValues(lbg=np.tile(self.lower, M), ubg=np.full(self.P * M, np.inf))
 
 
-__all__ = ["CLEARANCE_EXCHANGE_ATOL", "Clearance"]
+class Clearance(PositionRows):
+    """Every obstacle's ``distance(q) - clearance`` kept positive (see the module docstring)."""
+
+    name = "clearance"
+
+    def __init__(self, distance: ca.Function, clearance: float, obstacles: list[str], key: str):
+        super().__init__(distance, np.full(len(obstacles), float(clearance)), obstacles, key, CLEARANCE_EXCHANGE_ATOL)
+        self.clearance = float(clearance)
+        self.obstacles = obstacles  # the rows' obstacles, in order
+
+
+class CartesianBounds(PositionRows):
+    """The end effector's Cartesian bounds (:mod:`pipeline.model.cartesian`): each row ``>= 0``."""
+
+    name = "cartesian"
+
+    def __init__(self, function: ca.Function, labels: list[str], key: str):
+        super().__init__(function, np.zeros(len(labels)), labels, key, CARTESIAN_EXCHANGE_ATOL)
+
+
+__all__ = ["CARTESIAN_EXCHANGE_ATOL", "CLEARANCE_EXCHANGE_ATOL", "CartesianBounds", "Clearance", "PositionRows"]
