@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import casadi as ca
@@ -314,6 +315,24 @@ def least_clearance(m: mujoco.MjModel, q: np.ndarray, t: np.ndarray) -> Closest 
                     best = (float(d), name, g, float(t[k]))
     d, name, g, when = best
     return Closest(d, name, mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom {g}", when)
+
+
+def only_obstacle_contacts(m: mujoco.MjModel) -> Callable[[], None]:
+    """Contacts on in ``m`` between the arm's geoms and the obstacles only (no self-collision, no
+    scene geom: what a replay checks is the clearance); returns what restores the model (its
+    contact flag and every geom's contype and conaffinity)."""
+    saved = (int(m.opt.disableflags), m.geom_contype.copy(), m.geom_conaffinity.copy())
+    m.opt.disableflags = saved[0] & ~int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+    m.geom_contype[:] = 0
+    m.geom_conaffinity[:] = 0
+    m.geom_contype[list(obstacle_geoms(m).values())] = OBSTACLE_BIT
+    m.geom_conaffinity[arm_geoms(m)[0]] = OBSTACLE_BIT
+
+    def restore() -> None:
+        m.opt.disableflags = saved[0]
+        m.geom_contype[:], m.geom_conaffinity[:] = saved[1], saved[2]
+
+    return restore
 
 
 def record_contact(m: mujoco.MjModel, d: mujoco.MjData, obstacles: dict[int, str], touched: dict, t: float) -> None:

@@ -466,7 +466,12 @@ def load_robot(
     collidable = model.npair or np.any(model.geom_contype) or np.any(model.geom_conaffinity)
     if collidable and not model.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_CONTACT):
         spec.option.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
-        notes.append("contacts disabled: motion programs and their replays ignore collisions")
+        notes.append(
+            "contacts disabled: motion programs keep their clearance from the obstacles, and replays turn on "
+            "the arm's contacts with them alone"
+            if obstacles
+            else "contacts disabled: motion programs and their replays ignore collisions"
+        )
         model = _compile(spec, where)
     from_geometry = [
         b.name or f"body {i}"

@@ -75,7 +75,7 @@ from pipeline.errors import InputError
 from pipeline.model import friction
 from pipeline.model.dynamics import Dynamics, MujocoDynamics
 from pipeline.model.kinematics import end_effector_path
-from pipeline.model.obstacles import obstacle_geoms, record_contact
+from pipeline.model.obstacles import obstacle_geoms, only_obstacle_contacts, record_contact
 from pipeline.model.robot import Robot
 from pipeline.sim.actuators import Saturation, _SaturationLog, actuator_map
 from pipeline.sim.judging import FrictionComparison, friction_comparison, friction_model
@@ -452,8 +452,7 @@ def simulate(
     m.opt.integrator = int(INTEGRATORS[ran])
     obstacles = {g: name for name, g in obstacle_geoms(m).items()}
     touched = {"on": True, "steps": 0, "first": None} if obstacles else None
-    if obstacles:  # the arm meets the cell's obstacles as MuJoCo's contacts (load_robot turned them off)
-        m.opt.disableflags = int(m.opt.disableflags) & ~int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+    restore_contacts = only_obstacle_contacts(m) if obstacles else None
     at = 0.0  # the time of the state being checked, for the error message
     # views into the data, and rows of per-sample records: the loop is Python, so every
     # attribute lookup and small array operation it saves counts
@@ -558,6 +557,8 @@ def simulate(
                     raise _divergence(robot, controller, at, joint, what, h)
     finally:
         m.opt.timestep, m.opt.integrator, m.opt.disableflags = saved
+        if restore_contacts is not None:
+            restore_contacts()
 
     q, qd, qdd, tau, tau_act = (np.ascontiguousarray(a.T) for a in rec)
     return SimulationResult(

@@ -183,7 +183,12 @@ def test_the_replay_runs_with_contacts_and_a_motion_through_the_obstacle_touches
 
     exp = prepare(_six(tmp_path, terms=8))
     res = driver.solve(exp.spec, exp.dynamics)
+    m = exp.robot.model
+    before = (int(m.opt.disableflags), m.geom_contype.copy(), m.geom_conaffinity.copy())
     sim = bindings.simulate_experiment(exp, res)
+    # the replay turned on the arm's contacts with the obstacle alone, and put the model back
+    assert int(m.opt.disableflags) == before[0] and m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CONTACT
+    assert np.array_equal(m.geom_contype, before[1]) and np.array_equal(m.geom_conaffinity, before[2])
     assert sim.contacts == {"on": True, "steps": 0, "first": None}
     assert judging.judge(sim).within
     free = driver.solve(replace(exp.spec, constraints=()), exp.dynamics)
