@@ -295,6 +295,11 @@ class Closest:
         return {"distance": self.distance, "obstacle": self.obstacle, "geom": self.geom, "t": self.t}
 
 
+def check_times(T: float) -> np.ndarray:
+    """The times a motion of duration ``T`` is checked at: :data:`CHECK_RATE`, both ends included."""
+    return np.linspace(0.0, T, max(2, int(np.ceil(T * CHECK_RATE)) + 1))
+
+
 def least_clearance(m: mujoco.MjModel, q: np.ndarray, t: np.ndarray) -> Closest | None:
     """MuJoCo's least distance (``mj_geomDistance``) between the arm's geoms and the obstacle
     geoms over the joint positions ``q`` ``(n, N)`` at times ``t``; None without obstacles."""

@@ -138,11 +138,12 @@ def _check_clear(exp: Experiment, motion: StandardMotion) -> None:
     """Refuse a standard motion that comes within the clearance of an obstacle (MuJoCo's
     distances at :data:`~pipeline.model.obstacles.CHECK_RATE`): it goes straight, and cannot
     go around."""
-    from pipeline.model.obstacles import CHECK_RATE, least_clearance
+    from pipeline.model.obstacles import Closest
     from pipeline.motion.line import StandardMotionError
+    from pipeline.tasks.obstacles import clearance_record
 
-    t = np.linspace(0.0, motion.T, max(2, int(np.ceil(motion.T * CHECK_RATE)) + 1))
-    closest = least_clearance(exp.robot.model, motion.states(t)[0], t)
+    least = clearance_record(exp.task, exp.robot, motion.states, motion.T)["least"]
+    closest = Closest(**least) if least is not None else None
     if closest is not None and closest.distance < exp.task.clearance:
         where = "into" if closest.distance < 0 else f"{closest.distance:.3g} m from"
         raise StandardMotionError(

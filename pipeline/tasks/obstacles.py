@@ -92,6 +92,13 @@ def obstacles_from(path: Path, raw: dict) -> tuple[tuple[Obstacle, ...], float]:
     return tuple(out), float(clearance)
 
 
+def _stations(task) -> list[tuple[str, tuple[float, ...]]]:
+    """Every configuration a task's motion must reach (task units), with how errors name it: its
+    two ends and the stations it passes."""
+    ends = [(task.where("boundary", key), getattr(task, key)) for key in ("q0", "qT")]
+    return ends + [(f"{task.path}: the station passed at {f:.4g} of the motion", q) for f, q in task.via]
+
+
 def clearance_term(task, robot) -> Clearance:
     """The task's clearance as a program term, its stations checked: each must keep the
     clearance already (with the covering spheres the program keeps clear, and by MuJoCo's
@@ -104,9 +111,7 @@ def clearance_term(task, robot) -> Clearance:
 
     cm = clearance_function(robot.model)
     k = state_scale(robot)
-    stations = [(task.where("boundary", key), getattr(task, key)) for key in ("q0", "qT")]
-    stations += [(f"{task.path}: the station passed at {f:.4g} of the motion", q) for f, q in task.via]
-    for where, station in stations:  # before the term compiles: bad input costs no work
+    for where, station in _stations(task):  # before the term compiles: bad input costs no work
         q = (np.array(station, dtype=float) * k)[:, None]
         d = np.array(cm.distance(q[:, 0])).ravel()
         p = int(np.argmin(d))
@@ -125,9 +130,9 @@ def clearance_record(task, robot, states, T: float) -> dict:
     """What a result says of its clearance: the obstacles, the distance asked, and the least
     distance MuJoCo finds between the arm's geoms and an obstacle on the continuous motion
     (``states(t)`` sampled at :data:`~pipeline.model.obstacles.CHECK_RATE`), and where."""
-    from pipeline.model.obstacles import CHECK_RATE, least_clearance
+    from pipeline.model.obstacles import CHECK_RATE, check_times, least_clearance
 
-    t = np.linspace(0.0, T, max(2, int(np.ceil(T * CHECK_RATE)) + 1))
+    t = check_times(T)
     closest = least_clearance(robot.model, np.asarray(states(t))[0], t)
     return {
         "distance": task.clearance,
@@ -217,9 +222,7 @@ def cartesian_term(task, robot) -> CartesianBounds:
     ee = robot.require_end_effector("[[cartesian]]")
     fn, labels, owners, key = cartesian_function(robot.model, ee, task.cartesian)
     k = state_scale(robot)
-    stations = [(task.where("boundary", key), getattr(task, key)) for key in ("q0", "qT")]
-    stations += [(f"{task.path}: the station passed at {f:.4g} of the motion", q) for f, q in task.via]
-    for where, station in stations:
+    for where, station in _stations(task):
         rows = np.array(fn(np.array(station, dtype=float) * k)).ravel()
         j = int(np.argmin(rows))
         if rows[j] < 0:
@@ -234,10 +237,10 @@ def cartesian_record(exp, states, T: float) -> dict:
     """What a result says of its Cartesian bounds: each bound, and its least margin on the
     continuous motion (``states(t)`` at :data:`~pipeline.model.obstacles.CHECK_RATE`) and when:
     ``kept`` where no margin is below 0 by more than the exchange's tolerance."""
-    from pipeline.model.obstacles import CHECK_RATE
+    from pipeline.model.obstacles import CHECK_RATE, check_times
 
     term = next(t for t in exp.spec.constraints if isinstance(t, CartesianBounds))
-    t = np.linspace(0.0, T, max(2, int(np.ceil(T * CHECK_RATE)) + 1))
+    t = check_times(T)
     rows = term.distances(np.asarray(states(t))[0])
     out = []
     for k, bound in enumerate(exp.task.cartesian):

@@ -122,8 +122,15 @@ class Clearance(PositionRows):
 
     def __init__(self, distance: ca.Function, clearance: float, obstacles: list[str], key: str):
         super().__init__(distance, np.full(len(obstacles), float(clearance)), obstacles, key, CLEARANCE_EXCHANGE_ATOL)
-        self.clearance = float(clearance)
-        self.obstacles = obstacles  # the rows' obstacles, in order
+
+    @property
+    def clearance(self) -> float:
+        return float(self.lower[0])
+
+    @property
+    def obstacles(self) -> list[str]:
+        """The rows' obstacles, in order."""
+        return self.labels
 
 
 class CartesianBounds(PositionRows):
